@@ -1,0 +1,461 @@
+"""Formation description: one entry per vessel, the columns of Tables III to V.
+
+A :class:`Formation` lists its vessels leader first and every follower after the vessel it
+follows, so arrays built from it can be integrated and observed without a Python loop.
+
+Formations are read from YAML files in ``params/formations/``::
+
+    name: case1
+    vessels:
+      - {id: usv0, type: leader, position: [250, 250], goal: [450, 450]}
+      - {id: usv1, type: left, follow: usv0, position: [220, 220], distance: 30,
+         angle_deg: 150}
+
+Per vessel: ``id``, ``type`` (``leader``/``left``/``right``), ``position`` ``[x, y]`` (m),
+optional ``heading_deg`` (default 90, counter-clockwise from east) and ``speed`` (m/s,
+default 5); a follower has ``follow``, ``distance`` (m, > 0) and ``angle_deg`` (in (0, 180]);
+the leader may have a ``goal`` ``[x, y]`` (m). Every error raises :class:`FormationError`
+naming the file, the vessel and the field.
+
+The roster edits a runtime formation manager needs (:meth:`Formation.with_vessel`,
+:meth:`Formation.without_vessel`, :meth:`Formation.with_slot`) are pure functions that
+return a new formation validated by the same checks as a file.
+"""
+
+from dataclasses import dataclass, replace
+import math
+
+import numpy as np
+
+from usv_formation.geometry import LEFT, RIGHT
+
+LEADER, LEFT_ROLE, RIGHT_ROLE = 'leader', 'left', 'right'
+ROLES = (LEADER, LEFT_ROLE, RIGHT_ROLE)
+SIDE_OF_ROLE = {LEFT_ROLE: LEFT, RIGHT_ROLE: RIGHT}
+OTHER_ROLE = {LEFT_ROLE: RIGHT_ROLE, RIGHT_ROLE: LEFT_ROLE}
+
+# Goals near the four corners of the 500 m x 500 m area of Section 4, in the order of the
+# paper's scenarios 1-4 as far as its figures show them; (50, 50) and (450, 50) lie behind
+# the start (250, 250) heading north, so the formation must turn around.
+CORNER_GOALS = ((450.0, 450.0), (50.0, 450.0), (50.0, 50.0), (450.0, 50.0))
+
+DEFAULT_HEADING_DEG = 90.0
+DEFAULT_SPEED = 5.0
+
+_TOP_KEYS = ('name', 'vessels')
+_VESSEL_KEYS = ('id', 'type', 'position', 'heading_deg', 'speed', 'follow', 'distance',
+                'angle_deg', 'goal')
+_LEADER_ONLY = ('goal',)
+_FOLLOWER_ONLY = ('follow', 'distance', 'angle_deg')
+
+
+class FormationError(ValueError):
+    """An invalid formation file or roster edit; the message names file, vessel and field."""
+
+
+@dataclass(frozen=True)
+class VesselSpec:
+    """One vessel of a formation.
+
+    Attributes:
+        id: vessel id, e.g. ``'usv1'``.
+        role: ``'leader'``, ``'left'`` or ``'right'``.
+        x, y: initial position (m, local ENU plane).
+        heading: initial heading (rad, counter-clockwise from +x).
+        speed: initial speed (m/s).
+        follow: id of the followed vessel (``None`` for the leader).
+        distance: required formation distance (m; ``None`` for the leader).
+        angle: required formation angle (rad, in (0, pi]; ``None`` for the leader).
+    """
+
+    id: str  # noqa: A003 (the paper's column name; a dataclass field)
+    role: str
+    x: float
+    y: float
+    heading: float = math.pi / 2.0
+    speed: float = 5.0
+    follow: str = None
+    distance: float = None
+    angle: float = None
+
+
+@dataclass(frozen=True)
+class Topology:
+    """Index arrays of a formation, leader at index 0.
+
+    ``followed[i]`` is the index of the vessel that vessel i follows (0 for the leader, whose
+    entry is unused); ``side``, ``distance`` and ``angle`` hold each follower's slot
+    (zeros for the leader); ``follower_index`` lists the indices 1..N-1.
+    """
+
+    followed: np.ndarray
+    side: np.ndarray
+    distance: np.ndarray
+    angle: np.ndarray
+    is_leader: np.ndarray
+
+    @property
+    def follower_index(self):
+        """Indices of the followers."""
+        return np.flatnonzero(~self.is_leader)
+
+
+@dataclass(frozen=True)
+class Formation:
+    """A leader with its optional goal ``(x, y)`` and followers in topological order.
+
+    Build one with :func:`load_formation`, :func:`parse_formation` or
+    :func:`make_formation`; the constructor itself does not validate.
+    """
+
+    name: str
+    vessels: tuple
+    goal: tuple = None
+
+    @property
+    def ids(self):
+        """Vessel ids in array order."""
+        return [vessel.id for vessel in self.vessels]
+
+    @property
+    def leader(self):
+        """The leader's spec."""
+        return self.vessels[0]
+
+    @property
+    def followers(self):
+        """Follower specs in array order."""
+        return [vessel for vessel in self.vessels if vessel.role != LEADER]
+
+    def index(self, vessel_id):
+        """Array index of ``vessel_id``."""
+        return self.ids.index(vessel_id)
+
+    def vessel(self, vessel_id):
+        """Return the spec of ``vessel_id``; :class:`FormationError` if there is none."""
+        for vessel in self.vessels:
+            if vessel.id == vessel_id:
+                return vessel
+        raise FormationError(f'formation {self.name!r}: no vessel {vessel_id!r}')
+
+    def initial_state(self):
+        """Array ``(N, 4)`` of the initial ``[x, y, speed, heading]``."""
+        return np.array([[v.x, v.y, v.speed, v.heading] for v in self.vessels], dtype=float)
+
+    def topology(self):
+        """Return the :class:`Topology` of this formation."""
+        index = {vessel.id: i for i, vessel in enumerate(self.vessels)}
+        followers = [(i, v) for i, v in enumerate(self.vessels) if v.role != LEADER]
+        followed = np.zeros(len(self.vessels), dtype=np.intp)
+        side = np.zeros(len(self.vessels))
+        distance = np.zeros(len(self.vessels))
+        angle = np.zeros(len(self.vessels))
+        for i, vessel in followers:
+            followed[i] = index[vessel.follow]
+            side[i] = SIDE_OF_ROLE[vessel.role]
+            distance[i] = vessel.distance
+            angle[i] = vessel.angle
+        is_leader = np.array([v.role == LEADER for v in self.vessels])
+        return Topology(followed, side, distance, angle, is_leader)
+
+    def with_goal(self, goal):
+        """Return a copy with the leader's goal ``(x, y)`` (or ``None``)."""
+        return make_formation(self.name, self.vessels, goal, f'formation {self.name!r}')
+
+    def with_vessel(self, spec):
+        """Return a copy with ``spec`` (a :class:`VesselSpec`) added, validated like a file."""
+        return make_formation(self.name, self.vessels + (spec,), self.goal,
+                              f'formation {self.name!r} (adding {spec.id!r})')
+
+    def without_vessel(self, vessel_id):
+        """Return a copy without follower ``vessel_id``; its followers move up a level.
+
+        Each re-attached follower keeps its side if that slot of the new followed vessel is
+        free, else takes the other side, and keeps its distance and angle.
+
+        Raises:
+            FormationError: for the leader, an unknown id, or when both slots are taken.
+        """
+        source = f'formation {self.name!r} (removing {vessel_id!r})'
+        removed = self.vessel(vessel_id)
+        if removed.role == LEADER:
+            raise FormationError(f"{source}: vessel {vessel_id!r}: field 'type': "
+                                 'the leader cannot be removed')
+        taken = {v.role for v in self.vessels
+                 if v.follow == removed.follow and v.id != vessel_id}
+        vessels = []
+        for vessel in self.vessels:
+            if vessel.id == vessel_id:
+                continue
+            if vessel.follow == vessel_id:
+                role = vessel.role
+                if role in taken:
+                    role = OTHER_ROLE[role]
+                if role in taken:
+                    raise FormationError(
+                        f"{source}: vessel {vessel.id!r}: field 'follow': both slots of "
+                        f'{removed.follow!r} are taken, cannot re-attach')
+                taken.add(role)
+                vessel = replace(vessel, follow=removed.follow, role=role)
+            vessels.append(vessel)
+        return make_formation(self.name, vessels, self.goal, source)
+
+    def with_slot(self, vessel_id, distance, angle, role=None, follow=None):
+        """Return a copy where follower ``vessel_id`` has a new slot, validated like a file.
+
+        Args:
+            vessel_id: the follower to change.
+            distance: required formation distance (m).
+            angle: required formation angle (rad).
+            role: new side ``'left'``/``'right'``; ``None`` keeps it.
+            follow: new followed id; ``None`` keeps it.
+        """
+        source = f'formation {self.name!r} (new slot of {vessel_id!r})'
+        spec = self.vessel(vessel_id)
+        if spec.role == LEADER:
+            raise FormationError(f"{source}: vessel {vessel_id!r}: field 'type': "
+                                 'the leader has no slot')
+        spec = replace(spec, distance=distance, angle=angle, role=role or spec.role,
+                       follow=follow or spec.follow)
+        vessels = [spec if v.id == vessel_id else v for v in self.vessels]
+        return make_formation(self.name, vessels, self.goal, source)
+
+    def to_mapping(self):
+        """Return the plain-data (YAML) form; :func:`parse_formation` reads it back."""
+        vessels = []
+        for vessel in self.vessels:
+            entry = {'id': vessel.id, 'type': vessel.role, 'position': [vessel.x, vessel.y],
+                     'heading_deg': math.degrees(vessel.heading), 'speed': vessel.speed}
+            if vessel.role == LEADER:
+                if self.goal is not None:
+                    entry['goal'] = list(self.goal)
+            else:
+                entry.update(follow=vessel.follow, distance=vessel.distance,
+                             angle_deg=math.degrees(vessel.angle))
+            vessels.append(entry)
+        return {'name': self.name, 'vessels': vessels}
+
+
+def load_formation(path):
+    """Read and validate the formation YAML file ``path``.
+
+    Raises:
+        FormationError: on any invalid content (see the module docstring).
+        OSError: if the file cannot be read.
+    """
+    import yaml
+
+    with open(path, encoding='utf-8') as stream:
+        try:
+            mapping = yaml.safe_load(stream)
+        except yaml.YAMLError as error:
+            raise FormationError(f'{path}: not valid YAML: {error}') from None
+    return parse_formation(mapping, str(path))
+
+
+def parse_formation(mapping, source='<formation>'):
+    """Validate the plain-data form of a formation and build it, leader first.
+
+    Args:
+        mapping: the content of a formation file (see the module docstring).
+        source: file name or other origin used in error messages.
+
+    Returns:
+        A :class:`Formation` with vessels in topological order.
+    """
+    if not isinstance(mapping, dict):
+        raise FormationError(f'{source}: expected a mapping with keys {list(_TOP_KEYS)}')
+    unknown = [key for key in mapping if key not in _TOP_KEYS]
+    if unknown:
+        raise FormationError(f'{source}: unknown top-level key(s) {unknown}; '
+                             f'known: {list(_TOP_KEYS)}')
+    name = mapping.get('name', str(source))
+    if not isinstance(name, str):
+        raise FormationError(f"{source}: field 'name': expected a string, got {name!r}")
+    entries = mapping.get('vessels')
+    if not isinstance(entries, list) or not entries:
+        raise FormationError(f"{source}: field 'vessels': expected a non-empty list")
+    specs, goals = [], []
+    for position, entry in enumerate(entries):
+        spec, goal = _parse_vessel(entry, position, source)
+        specs.append(spec)
+        if goal is not None:
+            goals.append(goal)
+    return make_formation(name, specs, goals[0] if goals else None, source)
+
+
+def make_formation(name, vessels, goal=None, source='<formation>'):
+    """Validate vessel specs as a whole and return the :class:`Formation`, leader first.
+
+    This is the single check behind files and roster edits: roles, ids, slot values, the
+    follow graph (one leader, known ids, no self-following, no cycle) and unique slots.
+    """
+    vessels = tuple(vessels)
+    for spec in vessels:
+        _check_spec(spec, source)
+    if goal is not None:
+        goal = tuple(_point(goal, source, vessels[0].id if vessels else '?', 'goal'))
+    leaders = [v.id for v in vessels if v.role == LEADER]
+    if not leaders:
+        raise FormationError(f"{source}: no vessel has type 'leader' (field 'type')")
+    if len(leaders) > 1:
+        raise FormationError(f"{source}: vessel {leaders[1]!r}: field 'type': second "
+                             f'leader (already {leaders[0]!r}); exactly one is allowed')
+    ids = set()
+    for spec in vessels:
+        if spec.id in ids:
+            raise FormationError(f"{source}: vessel {spec.id!r}: field 'id': duplicate id")
+        ids.add(spec.id)
+    slots = {}
+    for spec in vessels:
+        if spec.role == LEADER:
+            continue
+        if spec.follow == spec.id:
+            raise FormationError(f"{source}: vessel {spec.id!r}: field 'follow': a vessel "
+                                 'cannot follow itself')
+        if spec.follow not in ids:
+            raise FormationError(f"{source}: vessel {spec.id!r}: field 'follow': unknown "
+                                 f'vessel {spec.follow!r}')
+        slot = (spec.follow, spec.role)
+        if slot in slots:
+            raise FormationError(f"{source}: vessel {spec.id!r}: field 'type': the "
+                                 f'{spec.role} slot of {spec.follow!r} is already taken by '
+                                 f'{slots[slot]!r}')
+        slots[slot] = spec.id
+    return Formation(name, _topological(vessels, leaders[0], source), goal)
+
+
+def _topological(vessels, leader, source):
+    """Order ``vessels`` leader first, each follower after its followed vessel."""
+    children = {}
+    for spec in vessels:
+        if spec.role != LEADER:
+            children.setdefault(spec.follow, []).append(spec)
+    by_id = {spec.id: spec for spec in vessels}
+    ordered = [by_id[leader]]
+    for spec in ordered:
+        ordered.extend(children.get(spec.id, ()))
+    if len(ordered) < len(vessels):
+        reached = {spec.id for spec in ordered}
+        start = next(spec for spec in vessels if spec.id not in reached)
+        chain = [start.id]
+        # Walk the follow links; every unreached vessel ends in a cycle, so this terminates.
+        while by_id[chain[-1]].follow not in chain:
+            chain.append(by_id[chain[-1]].follow)
+        cycle = chain[chain.index(by_id[chain[-1]].follow):] + [by_id[chain[-1]].follow]
+        raise FormationError(f"{source}: vessel {start.id!r}: field 'follow': follow cycle "
+                             f'{" -> ".join(cycle)} never reaches the leader {leader!r}')
+    return tuple(ordered)
+
+
+def _check_spec(spec, source):
+    if not isinstance(spec, VesselSpec):
+        raise FormationError(f'{source}: expected a VesselSpec, got {spec!r}')
+    vid = spec.id
+    if not isinstance(vid, str) or not vid:
+        raise FormationError(f"{source}: vessel {vid!r}: field 'id': expected a non-empty "
+                             'string')
+    if spec.role not in ROLES:
+        raise FormationError(f"{source}: vessel {vid!r}: field 'type': expected one of "
+                             f'{list(ROLES)}, got {spec.role!r}')
+    for field in ('x', 'y', 'heading', 'speed'):
+        _number(getattr(spec, field), source, vid, field)
+    if spec.speed < 0.0:
+        raise FormationError(f"{source}: vessel {vid!r}: field 'speed': must be >= 0, got "
+                             f'{spec.speed!r}')
+    if spec.role == LEADER:
+        extra = [f for f in ('follow', 'distance', 'angle') if getattr(spec, f) is not None]
+        if extra:
+            raise FormationError(f'{source}: vessel {vid!r}: field {extra[0]!r}: the leader '
+                                 'has a goal, not a followed vessel or slot')
+        return
+    if spec.follow is None:
+        raise FormationError(f"{source}: vessel {vid!r}: field 'follow': a {spec.role} "
+                             'follower needs the id of the vessel it follows')
+    if not isinstance(spec.follow, str):
+        raise FormationError(f"{source}: vessel {vid!r}: field 'follow': expected a string "
+                             f'id, got {spec.follow!r}')
+    for field in ('distance', 'angle'):
+        if getattr(spec, field) is None:
+            raise FormationError(f'{source}: vessel {vid!r}: field {field!r}: required for a '
+                                 'follower')
+    if _number(spec.distance, source, vid, 'distance') <= 0.0:
+        raise FormationError(f"{source}: vessel {vid!r}: field 'distance': must be > 0 m, "
+                             f'got {spec.distance!r}')
+    angle = _number(spec.angle, source, vid, 'angle')
+    # A relative tolerance keeps 180 deg valid after the deg -> rad conversion.
+    if not 0.0 < angle <= math.pi * (1.0 + 1e-12):
+        raise FormationError(f"{source}: vessel {vid!r}: field 'angle': must be in "
+                             f'(0, 180] deg, got {math.degrees(angle)!r} deg')
+
+
+def _parse_vessel(entry, position, source):
+    label = f'#{position}'
+    if isinstance(entry, dict) and isinstance(entry.get('id'), str):
+        label = entry['id']
+    if not isinstance(entry, dict):
+        raise FormationError(f'{source}: vessel {label}: expected a mapping, got {entry!r}')
+    unknown = [key for key in entry if key not in _VESSEL_KEYS]
+    if unknown:
+        raise FormationError(f'{source}: vessel {label!r}: unknown key(s) {unknown}; known: '
+                             f'{list(_VESSEL_KEYS)}')
+    for key in ('id', 'type', 'position'):
+        if key not in entry:
+            raise FormationError(f'{source}: vessel {label!r}: field {key!r}: missing')
+    vid = entry['id']
+    if not isinstance(vid, str) or not vid:
+        raise FormationError(f"{source}: vessel {label}: field 'id': expected a non-empty "
+                             f'string, got {vid!r}')
+    role = entry['type']
+    if role not in ROLES:
+        raise FormationError(f"{source}: vessel {vid!r}: field 'type': expected one of "
+                             f'{list(ROLES)}, got {role!r}')
+    wrong = _FOLLOWER_ONLY if role == LEADER else _LEADER_ONLY
+    extra = [key for key in wrong if key in entry]
+    if extra:
+        raise FormationError(f'{source}: vessel {vid!r}: field {extra[0]!r}: not allowed for '
+                             f'a {role}')
+    x, y = _point(entry['position'], source, vid, 'position')
+    heading = math.radians(_number(entry.get('heading_deg', DEFAULT_HEADING_DEG), source, vid,
+                                   'heading_deg'))
+    speed = _number(entry.get('speed', DEFAULT_SPEED), source, vid, 'speed')
+    goal = _point(entry['goal'], source, vid, 'goal') if 'goal' in entry else None
+    if role == LEADER:
+        return VesselSpec(vid, role, x, y, heading, speed), goal
+    if 'follow' not in entry:
+        raise FormationError(f"{source}: vessel {vid!r}: field 'follow': a {role} follower "
+                             'needs the id of the vessel it follows')
+    for key in ('distance', 'angle_deg'):
+        if key not in entry:
+            raise FormationError(f'{source}: vessel {vid!r}: field {key!r}: required for a '
+                                 'follower')
+    distance = _number(entry['distance'], source, vid, 'distance')
+    angle_deg = _number(entry['angle_deg'], source, vid, 'angle_deg')
+    if not 0.0 < angle_deg <= 180.0:
+        raise FormationError(f"{source}: vessel {vid!r}: field 'angle_deg': must be in "
+                             f'(0, 180], got {angle_deg!r}')
+    follow = entry['follow']
+    if not isinstance(follow, str):
+        raise FormationError(f"{source}: vessel {vid!r}: field 'follow': expected a string "
+                             f'id, got {follow!r}')
+    return VesselSpec(vid, role, x, y, heading, speed, follow, distance,
+                      math.radians(angle_deg)), None
+
+
+def _number(value, source, vid, field):
+    # bool is an int subclass; "true" as a distance is a typo, not 1 m.
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise FormationError(f'{source}: vessel {vid!r}: field {field!r}: expected a number, '
+                             f'got {value!r}')
+    value = float(value)
+    if not math.isfinite(value):
+        raise FormationError(f'{source}: vessel {vid!r}: field {field!r}: must be finite, '
+                             f'got {value!r}')
+    return value
+
+
+def _point(value, source, vid, field):
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise FormationError(f'{source}: vessel {vid!r}: field {field!r}: expected [x, y], '
+                             f'got {value!r}')
+    return (_number(value[0], source, vid, field), _number(value[1], source, vid, field))

@@ -1,0 +1,152 @@
+"""The per-vessel MDP of Section 3.1: observations eqs. (16)-(17) and rewards eqs. (20)-(24).
+
+Every function is vectorised: states are arrays ``(..., 4)`` of ``[x, y, speed, heading]``
+(see :mod:`usv_formation.kinematics`) and all other arguments broadcast against
+``state.shape[:-1]``. Angle differences are wrapped to (-pi, pi]; rewards use radians.
+
+The follower observation of eq. (17) is the default layout ``'paper'``. It feeds absolute
+headings, which jump by 2 pi when a vessel heads west; the layout ``'relative'`` is a named,
+better-conditioned alternative. A model's metadata records the layout it was trained on and
+the policy refuses a model whose layout does not match the observation it would be fed.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from usv_formation.angles import wrap_angle
+from usv_formation.geometry import formation_angle, formation_distance, slot_position
+from usv_formation.kinematics import HEADING, SPEED, X, Y
+
+
+@dataclass(frozen=True)
+class ObservationLayout:
+    """Names the entries of an observation vector, in order, with a version number."""
+
+    name: str
+    version: int
+    fields: tuple
+
+    @property
+    def size(self):
+        """Number of entries."""
+        return len(self.fields)
+
+    def as_dict(self):
+        """Plain-data form for model metadata."""
+        return {'name': self.name, 'version': self.version, 'fields': list(self.fields)}
+
+
+LEADER_LAYOUT = ObservationLayout('leader', 1, ('goal_bearing_error_rad',))
+
+FOLLOWER_LAYOUTS = {
+    'paper': ObservationLayout('paper', 1, (
+        'distance_error_ratio',         # (d - d_req) / d_req
+        'angle_error_rad',              # wrap(theta - theta_req)
+        'speed_error_ratio',            # (v_n - v) / v, v = formation speed
+        'heading_rad',                  # phi_n
+        'followed_speed_error_ratio',   # (v_m - v) / v
+        'followed_heading_rad',         # phi_m
+    )),
+    'relative': ObservationLayout('relative', 1, (
+        'distance_error_ratio',         # (d - d_req) / d_req
+        'angle_error_rad',              # wrap(theta - theta_req)
+        'speed_error_ratio',            # (v_n - v) / v
+        'relative_heading_rad',         # wrap(phi_n - phi_m)
+        'followed_speed_error_ratio',   # (v_m - v) / v
+        'slot_forward_ratio',           # slot offset ahead of vessel n, / d_req
+        'slot_left_ratio',              # slot offset to the left of vessel n, / d_req
+    )),
+}
+
+
+def follower_layout(name):
+    """Return the follower :class:`ObservationLayout` called ``name``."""
+    try:
+        return FOLLOWER_LAYOUTS[name]
+    except KeyError:
+        raise ValueError(f'unknown follower observation layout {name!r}; '
+                         f'known: {sorted(FOLLOWER_LAYOUTS)}') from None
+
+
+def goal_bearing_error(leader_state, goal_x, goal_y):
+    """Angle (rad) from the leader's heading to the goal, theta_0 - phi_0 of eq. (16)."""
+    bearing = np.arctan2(goal_y - leader_state[..., Y], goal_x - leader_state[..., X])
+    return wrap_angle(bearing - leader_state[..., HEADING])
+
+
+def goal_distance(leader_state, goal_x, goal_y):
+    """Distance (m) from the leader to the goal."""
+    return np.hypot(goal_x - leader_state[..., X], goal_y - leader_state[..., Y])
+
+
+def leader_observation(leader_state, goal_x, goal_y):
+    """Eq. (16): ``[theta_0 - phi_0]``, shape ``(..., 1)``."""
+    return np.asarray(goal_bearing_error(leader_state, goal_x, goal_y))[..., None]
+
+
+def leader_reward(leader_state, goal_x, goal_y, goal_tolerance, weight=1.0):
+    """Eqs. (20)-(21): ``-weight * |theta_0 - phi_0|``, and 0 once within the goal tolerance.
+
+    Returns:
+        ``(reward, reached)`` where ``reached`` flags the leader within ``goal_tolerance`` m.
+    """
+    reached = goal_distance(leader_state, goal_x, goal_y) <= goal_tolerance
+    error = np.abs(goal_bearing_error(leader_state, goal_x, goal_y))
+    return np.where(reached, 0.0, -weight * error), reached
+
+
+def follower_errors(state_n, state_m, side, distance_req, angle_req):
+    """Return the formation distance and angle of follower n about m, and their errors.
+
+    Returns:
+        ``(distance, angle, distance_error, angle_error)`` with the distance in metres,
+        the angle in rad in (-pi, pi], ``distance_error = d - d_req`` and
+        ``angle_error = wrap(theta - theta_req)``.
+    """
+    distance = formation_distance(state_n[..., X], state_n[..., Y],
+                                  state_m[..., X], state_m[..., Y])
+    angle = formation_angle(state_n[..., X], state_n[..., Y], state_m[..., X],
+                            state_m[..., Y], state_m[..., HEADING], side)
+    return distance, angle, distance - distance_req, wrap_angle(angle - angle_req)
+
+
+def follower_observation(state_n, state_m, side, distance_req, angle_req, formation_speed,
+                         layout='paper'):
+    """Eq. (17) (layout ``'paper'``) or a named variant, shape ``(..., layout size)``."""
+    layout = follower_layout(layout)
+    _, _, distance_error, angle_error = follower_errors(
+        state_n, state_m, side, distance_req, angle_req)
+    columns = [
+        distance_error / distance_req,
+        angle_error,
+        (state_n[..., SPEED] - formation_speed) / formation_speed,
+    ]
+    if layout.name == 'paper':
+        columns += [
+            state_n[..., HEADING],
+            (state_m[..., SPEED] - formation_speed) / formation_speed,
+            state_m[..., HEADING],
+        ]
+    else:
+        slot_x, slot_y = slot_position(state_m[..., X], state_m[..., Y],
+                                       state_m[..., HEADING], side, distance_req, angle_req)
+        offset_x = slot_x - state_n[..., X]
+        offset_y = slot_y - state_n[..., Y]
+        cos_n = np.cos(state_n[..., HEADING])
+        sin_n = np.sin(state_n[..., HEADING])
+        columns += [
+            wrap_angle(state_n[..., HEADING] - state_m[..., HEADING]),
+            (state_m[..., SPEED] - formation_speed) / formation_speed,
+            (cos_n * offset_x + sin_n * offset_y) / distance_req,
+            (-sin_n * offset_x + cos_n * offset_y) / distance_req,
+        ]
+    shape = np.broadcast_shapes(*(np.shape(column) for column in columns))
+    return np.stack([np.broadcast_to(column, shape) for column in columns], axis=-1)
+
+
+def follower_reward(distance_error, angle_error, distance_req, weight_distance=1.0,
+                    weight_angle=1.0):
+    """Eqs. (22)-(24): ``-l_d * |(d - d_req) / d_req| - l_theta * |theta - theta_req|``."""
+    return (-weight_distance * np.abs(distance_error / distance_req)
+            - weight_angle * np.abs(angle_error))

@@ -1,0 +1,194 @@
+"""Formation files: the shipped cases, every validation error, and roster edits."""
+
+import math
+
+from _paths import formation_file
+import pytest
+from usv_formation.formation import (CORNER_GOALS, FormationError, load_formation,
+                                     parse_formation, VesselSpec)
+import yaml
+
+LEADER = {'id': 'usv0', 'type': 'leader', 'position': [250.0, 250.0]}
+
+
+def follower(vid, role='left', follow='usv0', **extra):
+    entry = {'id': vid, 'type': role, 'follow': follow, 'position': [220.0, 220.0],
+             'distance': 30.0, 'angle_deg': 150.0}
+    entry.update(extra)
+    return entry
+
+
+def write(tmp_path, vessels, **top):
+    path = tmp_path / 'bad.yaml'
+    path.write_text(yaml.safe_dump({'name': 'bad', 'vessels': vessels, **top}))
+    return path
+
+
+def expect_error(tmp_path, vessels, vessel, field, words, **top):
+    path = write(tmp_path, vessels, **top)
+    with pytest.raises(FormationError) as error:
+        load_formation(path)
+    message = str(error.value)
+    assert str(path) in message
+    for part in (vessel, field, *words):
+        if part is not None:
+            assert part in message, message
+    return message
+
+
+@pytest.mark.parametrize('case, count', [('case1', 3), ('case2', 5), ('case3', 6),
+                                         ('case4', 6), ('training', 3)])
+def test_shipped_cases_load(case, count):
+    formation = load_formation(formation_file(case))
+    assert formation.ids == [f'usv{i}' for i in range(count)]
+    assert formation.vessels[0].role == 'leader'
+    for spec in formation.followers:
+        assert spec.distance == 30.0 and spec.angle == pytest.approx(math.radians(150.0))
+        assert spec.heading == pytest.approx(math.pi / 2) and spec.speed == 5.0
+
+
+def test_case3_and_case4_tables():
+    case3 = load_formation(formation_file('case3'))
+    case4 = load_formation(formation_file('case4'))
+    assert [(v.follow, v.role) for v in case3.followers] == [
+        ('usv0', 'left'), ('usv0', 'right'), ('usv1', 'right'), ('usv3', 'left'),
+        ('usv3', 'right')]
+    assert [(v.x, v.y) for v in case4.vessels[3:]] == [(250, 220), (220, 190), (280, 190)]
+    assert [(v.x, v.y) for v in case3.vessels[3:]] == [(250, 190), (220, 160), (280, 160)]
+
+
+def test_corner_goals_two_behind_start():
+    assert len(CORNER_GOALS) == 4
+    assert sum(goal[1] < 250.0 for goal in CORNER_GOALS) == 2
+
+
+def test_topological_order_and_defaults(tmp_path):
+    vessels = [follower('usv2', follow='usv1', role='right'), follower('usv1'),
+               dict(LEADER, goal=[10, 20])]
+    formation = load_formation(write(tmp_path, vessels))
+    assert formation.ids == ['usv0', 'usv1', 'usv2']
+    assert formation.goal == (10.0, 20.0)
+    assert list(formation.topology().followed) == [0, 0, 1]
+    assert parse_formation(formation.to_mapping()) == formation
+
+
+def test_no_leader(tmp_path):
+    expect_error(tmp_path, [follower('usv1')], None, "'type'", ['no vessel', 'leader'])
+
+
+def test_two_leaders(tmp_path):
+    expect_error(tmp_path, [LEADER, dict(LEADER, id='usv9')], "'usv9'", "'type'",
+                 ['second leader'])
+
+
+def test_follower_without_follow(tmp_path):
+    entry = follower('usv1')
+    del entry['follow']
+    expect_error(tmp_path, [LEADER, entry], "'usv1'", "'follow'", ['needs'])
+
+
+def test_following_itself(tmp_path):
+    expect_error(tmp_path, [LEADER, follower('usv1', follow='usv1')], "'usv1'", "'follow'",
+                 ['itself'])
+
+
+def test_unknown_followed_id(tmp_path):
+    expect_error(tmp_path, [LEADER, follower('usv1', follow='usv7')], "'usv1'", "'follow'",
+                 ['unknown', 'usv7'])
+
+
+def test_cycle(tmp_path):
+    vessels = [LEADER, follower('usv1', follow='usv2'), follower('usv2', follow='usv1')]
+    expect_error(tmp_path, vessels, "'usv1'", "'follow'", ['cycle', 'usv2 -> usv1'])
+
+
+def test_duplicate_ids(tmp_path):
+    vessels = [LEADER, follower('usv1'), follower('usv1', role='right')]
+    expect_error(tmp_path, vessels, "'usv1'", "'id'", ['duplicate'])
+
+
+@pytest.mark.parametrize('distance', [0.0, -3.0])
+def test_distance_not_positive(tmp_path, distance):
+    expect_error(tmp_path, [LEADER, follower('usv1', distance=distance)], "'usv1'",
+                 "'distance'", ['> 0'])
+
+
+@pytest.mark.parametrize('angle', [0.0, -10.0, 180.5, 360.0])
+def test_angle_outside_range(tmp_path, angle):
+    expect_error(tmp_path, [LEADER, follower('usv1', angle_deg=angle)], "'usv1'",
+                 "'angle_deg'", ['(0, 180]'])
+
+
+def test_angle_180_is_valid(tmp_path):
+    load_formation(write(tmp_path, [LEADER, follower('usv1', angle_deg=180)]))
+
+
+def test_same_slot_twice(tmp_path):
+    vessels = [LEADER, follower('usv1'), follower('usv2', distance=40.0)]
+    expect_error(tmp_path, vessels, "'usv2'", "'type'", ['left slot', "'usv1'"])
+
+
+def test_unknown_vessel_key(tmp_path):
+    expect_error(tmp_path, [LEADER, follower('usv1', colour='red')], "'usv1'", "'colour'",
+                 ['unknown key'])
+
+
+def test_unknown_top_level_key(tmp_path):
+    expect_error(tmp_path, [LEADER], None, "'speeds'", ['unknown top-level'], speeds=3)
+
+
+@pytest.mark.parametrize('value', ['30', True, None, [30]])
+def test_wrong_type(tmp_path, value):
+    expect_error(tmp_path, [LEADER, follower('usv1', distance=value)], "'usv1'",
+                 "'distance'", ['expected a number'])
+
+
+def test_wrong_type_position(tmp_path):
+    expect_error(tmp_path, [dict(LEADER, position=[1.0])], "'usv0'", "'position'",
+                 ['[x, y]'])
+
+
+@pytest.mark.parametrize('text', ['.nan', '.inf', '-.inf'])
+def test_non_finite(tmp_path, text):
+    path = tmp_path / 'nan.yaml'
+    path.write_text('vessels:\n  - {id: usv0, type: leader, position: [0, 0]}\n'
+                    f'  - {{id: usv1, type: left, follow: usv0, position: [0, {text}], '
+                    'distance: 30, angle_deg: 150}\n')
+    with pytest.raises(FormationError, match=r"nan.yaml: vessel 'usv1': field 'position'"):
+        load_formation(path)
+
+
+def test_leader_with_slot_fields(tmp_path):
+    expect_error(tmp_path, [dict(LEADER, follow='usv1')], "'usv0'", "'follow'",
+                 ['not allowed'])
+
+
+def test_roster_add_remove_and_reslot():
+    case3 = load_formation(formation_file('case3'))
+    removed = case3.without_vessel('usv3')
+    # usv4 keeps the left slot of usv1, usv5 takes the right slot that usv3 vacated.
+    assert [(v.id, v.follow, v.role) for v in removed.followers] == [
+        ('usv1', 'usv0', 'left'), ('usv2', 'usv0', 'right'), ('usv4', 'usv1', 'left'),
+        ('usv5', 'usv1', 'right')]
+    case1 = load_formation(formation_file('case1'))
+    added = case1.with_vessel(VesselSpec('usv3', 'left', 200.0, 200.0, follow='usv1',
+                                         distance=30.0, angle=math.radians(150)))
+    assert added.ids == ['usv0', 'usv1', 'usv2', 'usv3']
+    reslot = added.with_slot('usv3', 40.0, math.radians(120))
+    assert reslot.vessel('usv3').distance == 40.0
+
+
+def test_roster_errors_like_files():
+    case1 = load_formation(formation_file('case1'))
+    with pytest.raises(FormationError, match="'usv9'.*'type'.*already taken by 'usv1'"):
+        case1.with_vessel(VesselSpec('usv9', 'left', 0.0, 0.0, follow='usv0', distance=30.0,
+                                     angle=1.0))
+    with pytest.raises(FormationError, match="'usv1'.*'distance'"):
+        case1.with_slot('usv1', -1.0, 1.0)
+    with pytest.raises(FormationError, match='leader cannot be removed'):
+        case1.without_vessel('usv0')
+    case2 = load_formation(formation_file('case2'))
+    crowded = case2.with_vessel(VesselSpec('usv5', 'right', 0.0, 0.0, follow='usv1',
+                                           distance=30.0, angle=1.0))
+    with pytest.raises(FormationError, match="both slots of 'usv0' are taken"):
+        crowded.without_vessel('usv1')

@@ -1,0 +1,117 @@
+"""Table II start geometry, hand-computed observations and rewards, angle wrapping."""
+
+import math
+
+from _paths import formation_file
+from hypothesis import given, strategies as st
+import numpy as np
+import pytest
+from usv_formation import mdp
+from usv_formation.angles import wrap_angle
+from usv_formation.formation import load_formation
+from usv_formation.geometry import formation_angle, formation_distance, LEFT, RIGHT
+
+DEG = math.pi / 180.0
+
+
+def state(x, y, speed, heading_deg):
+    return np.array([x, y, speed, heading_deg * DEG])
+
+
+def test_table_ii_start_geometry():
+    formation = load_formation(formation_file('training'))
+    start = formation.initial_state()
+    for index, side in ((1, LEFT), (2, RIGHT)):
+        xn, yn = start[index, :2]
+        assert formation_distance(xn, yn, 250.0, 250.0) == pytest.approx(42.43, abs=0.005)
+        angle = formation_angle(xn, yn, 250.0, 250.0, math.pi / 2.0, side)
+        assert math.degrees(angle) == pytest.approx(135.0, abs=1e-9)
+
+
+# Pose A: Table II start, goal (450, 450). Goal bearing 45 deg, leader heading 90 deg.
+# Left follower (220, 220): d = 30 * sqrt(2) = 42.4264, theta = 135 deg (required 30 m, 150).
+# Its slot is at bearing 240 deg from the leader: (235, 250 - 15 sqrt(3)) = (235, 224.0192);
+# offset (15, 4.0192) seen from heading 90 deg: forward 4.0192, left -15.
+# Pose B: leader (100, 100) heading 180 deg, goal (100, 200): bearing error -90 deg.
+# Right follower (100, 130) heading 0, speed 6: d = 30, bearing 90 deg, theta = -(90 - 180)
+# = 90 deg, error -60 deg. Slot bearing 180 - 150 = 30 deg: (125.9808, 115), offset
+# (25.9808, -15) seen from heading 0: forward 25.9808, left -15. Relative heading wraps to pi.
+# Pose C: leader (0, 0) heading -170 deg, goal (-10, 1): bearing 174.2894 deg, error wraps
+# from 344.2894 to -15.7106 deg. Left follower (10, -5) heading 100 deg, speed 3, slot 10 m at
+# 170 deg: bearing -26.5651 deg, theta = wrap(-26.5651 + 170) = 143.4349 deg, d = sqrt(125).
+POSES = [
+    {
+        'leader': state(250, 250, 5, 90), 'goal': (450, 450), 'leader_obs': -45 * DEG,
+        'follower': state(220, 220, 5, 90), 'side': LEFT, 'd': 30.0, 'theta': 150 * DEG,
+        'paper': [math.sqrt(2) - 1, -15 * DEG, 0.0, 90 * DEG, 0.0, 90 * DEG],
+        'relative': [math.sqrt(2) - 1, -15 * DEG, 0.0, 0.0, 0.0,
+                     (30 - 15 * math.sqrt(3)) / 30, -0.5],
+        'reward': -(math.sqrt(2) - 1) - 15 * DEG,
+    },
+    {
+        'leader': state(100, 100, 5, 180), 'goal': (100, 200), 'leader_obs': -90 * DEG,
+        'follower': state(100, 130, 6, 0), 'side': RIGHT, 'd': 30.0, 'theta': 150 * DEG,
+        'paper': [0.0, -60 * DEG, 0.2, 0.0, 0.0, 180 * DEG],
+        'relative': [0.0, -60 * DEG, 0.2, math.pi, 0.0, 15 * math.sqrt(3) / 30, -0.5],
+        'reward': -60 * DEG,
+    },
+    {
+        'leader': state(0, 0, 5, -170), 'goal': (-10, 1),
+        'leader_obs': math.atan2(1, -10) + 170 * DEG - 2 * math.pi,
+        'follower': state(10, -5, 3, 100), 'side': LEFT, 'd': 10.0, 'theta': 170 * DEG,
+        'paper': [(math.sqrt(125) - 10) / 10, math.atan2(-5, 10) + 170 * DEG - 170 * DEG, -0.4,
+                  100 * DEG, 0.0, -170 * DEG],
+        'reward': -(math.sqrt(125) - 10) / 10 - abs(math.atan2(-5, 10)),
+    },
+]
+
+
+@pytest.mark.parametrize('pose', POSES)
+def test_hand_computed_observations_and_rewards(pose):
+    leader, goal = pose['leader'], pose['goal']
+    assert mdp.leader_observation(leader, *goal) == pytest.approx([pose['leader_obs']])
+    reward, reached = mdp.leader_reward(leader, goal[0], goal[1], 5.0)
+    assert not reached
+    assert reward == pytest.approx(-abs(pose['leader_obs']))
+    args = (pose['follower'], leader, pose['side'], pose['d'], pose['theta'])
+    for layout in ('paper', 'relative'):
+        if layout in pose:
+            observation = mdp.follower_observation(*args, 5.0, layout)
+            assert observation == pytest.approx(pose[layout], abs=1e-9)
+    _, _, distance_error, angle_error = mdp.follower_errors(*args)
+    assert mdp.follower_reward(distance_error, angle_error, pose['d']) == pytest.approx(
+        pose['reward'])
+
+
+def test_relative_layout_pose_c():
+    pose = POSES[2]
+    observation = mdp.follower_observation(pose['follower'], pose['leader'], pose['side'],
+                                           pose['d'], pose['theta'], 5.0, 'relative')
+    # Slot at bearing -170 + 170 = 0 deg: (10, 0); offset (0, 5) seen from heading 100 deg.
+    forward = 5 * math.sin(100 * DEG) / 10
+    left = 5 * math.cos(100 * DEG) / 10
+    relative_heading = 100 * DEG + 170 * DEG - 2 * math.pi
+    assert observation[3:] == pytest.approx([relative_heading, 0.0, forward, left])
+
+
+def test_leader_reward_zero_at_goal():
+    reward, reached = mdp.leader_reward(state(0, 0, 5, 0), 0.0, 4.9, 5.0)
+    assert reached and reward == 0.0
+
+
+@given(st.floats(min_value=-1e6, max_value=1e6, allow_nan=False))
+def test_wrap_angle_range_and_equivalence(angle):
+    wrapped = wrap_angle(angle)
+    assert -math.pi < wrapped <= math.pi
+    turns = (angle - wrapped) / (2 * math.pi)
+    assert turns == pytest.approx(round(turns), abs=1e-6)
+
+
+@given(st.floats(min_value=-1e6, max_value=1e6, allow_nan=False))
+def test_wrap_angle_is_idempotent(angle):
+    assert wrap_angle(wrap_angle(angle)) == pytest.approx(wrap_angle(angle), abs=1e-12)
+
+
+def test_wrap_angle_maps_minus_pi_to_plus_pi():
+    assert wrap_angle(-math.pi) == math.pi
+    assert wrap_angle(np.array([-math.pi, 3 * math.pi]))[0] == math.pi
