@@ -1,0 +1,21 @@
+# Control command for one vessel, the answer of its policy node to one VesselState sample.
+# Units and frames as in VesselState.msg.
+
+# stamp: simulated time of the state sample this answers; frame_id: 'map'.
+std_msgs/Header header
+
+# Vessel id the command is for, for example 'usv2'.
+string id
+
+# Index k of the VesselState sample this command answers.
+uint32 step
+
+# Commanded longitudinal acceleration [m/s^2] (negative = slow down).
+float64 acceleration
+
+# Commanded turn rate, i.e. heading rate [rad/s], positive = counter-clockwise.
+float64 turn_rate
+
+# True when the node could not compute a policy command and sent the safe one instead:
+# hold heading (turn_rate 0) and keep the formation speed.
+bool safe_fallback

@@ -1,0 +1,23 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>usv_tools</name>
+  <version>0.1.0</version>
+  <description>
+    Command-line tools for the USV formation workspace: `echo` prints the messages of a topic
+    as JSON lines (a stand-in for `ros2 topic echo` where ros2cli is not installed).
+  </description>
+  <maintainer email="maintainers@usv-formation.example.org">USV formation maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>rosidl_runtime_py</exec_depend>
+  <exec_depend>usv_formation_msgs</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
