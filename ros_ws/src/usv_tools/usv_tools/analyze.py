@@ -121,7 +121,9 @@ def formation_from_roster(roster, recording, name):
                                 f'{assignment.role}')
         start = recording.states.get(assignment.id, {}).get(0, [0.0, 0.0, 0.0, 0.0])
         if role == LEADER:
-            goal = (assignment.goal.x, assignment.goal.y)
+            # The manager publishes a NaN goal until the simulator has announced one.
+            if math.isfinite(assignment.goal.x) and math.isfinite(assignment.goal.y):
+                goal = (assignment.goal.x, assignment.goal.y)
             specs.append(VesselSpec(assignment.id, role, start[0], start[1], start[3], start[2]))
         else:
             specs.append(VesselSpec(assignment.id, role, start[0], start[1], start[3], start[2],
@@ -179,18 +181,25 @@ def analyze(bag, formation=None, goal=None, controller='recorded', limits=None,
     Score the run in ``bag``; return ``(run, formation, goal, states)``.
 
     ``run`` is one row of the evaluator's JSON plus the command keys (module docstring).
-    ``formation`` (a Formation) and ``goal`` override the bag's roster.
+    ``formation`` (a Formation) overrides the bag's roster; the goal is ``goal``, else the
+    roster's, else the formation's.
     """
     limits = limits or kinematics.VesselLimits()
     recording = read_bag(bag)
+    roster = roster_in_effect(recording)
+    from_roster = None
+    if roster is not None:
+        from_roster = formation_from_roster(roster, recording, Path(bag).resolve().name)
     if formation is None:
-        roster = roster_in_effect(recording)
-        if roster is None:
+        if from_roster is None:
             raise AnalysisError(f'{bag}: no {ROSTER_TOPIC} in the bag; give --formation FILE')
-        formation = formation_from_roster(roster, recording, Path(bag).resolve().name)
-    goal = goal if goal is not None else formation.goal
-    if goal is None:
-        raise AnalysisError('the roster names no goal for the leader; give --goal X,Y')
+        formation = from_roster
+    for candidate in (goal, from_roster and from_roster.goal, formation.goal):
+        if candidate is not None:
+            goal = candidate
+            break
+    else:
+        raise AnalysisError('neither the bag nor the formation names a goal; give --goal X,Y')
     states = run_states(formation, recording)
     summary = metrics.summarize_run(formation, states, goal, limits, goal_tolerance)
     commands = command_counts(formation, recording, states.shape[0] - 1)

@@ -48,7 +48,7 @@ class SplitBagWriter:
     is re-raised by the next ``write`` or by ``close``.
     """
 
-    def __init__(self, path, storage='mcap', split_duration=60.0, commit_interval=1.0,
+    def __init__(self, path, storage='mcap', split_duration=60.0, commit_interval=0.2,
                  custom_data=None):
         if storage not in STORAGES:
             raise ValueError(f"storage must be one of {sorted(STORAGES)}, got '{storage}'")

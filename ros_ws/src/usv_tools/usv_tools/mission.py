@@ -1,0 +1,470 @@
+"""
+Run one formation mission end to end: graph, recording, analysis, in one command.
+
+::
+
+    ros2 run usv_tools mission --formation params/formations/case3.yaml --goal 450,450
+    ros2 run usv_tools mission --formation params/formations/case1.yaml --goal 50,50 \
+        --mode realtime --rate-factor 1.0 --controller classical --fleet --output output/r1
+
+Starts, each in its own process group and all on one ROS domain: the recorder
+(``usv_tools recorder``, every topic), the formation manager and the simulator, waits until
+the recorder subscribes to the graph's topics, then starts one policy process per vessel (or
+the fleet host). It prints progress from ``/formation/status`` and ``/sim/status`` until the
+simulator's final ``/sim/status`` (``done``), stops the policies, the manager and the
+simulator (SIGINT, then SIGKILL after a grace period), then the recorder (which closes the
+bag), runs the analyzer and prints the metrics table and where the bag, JSON and plots are.
+Ctrl-C (SIGINT) or SIGTERM at any moment stops every process it started, the recorder last,
+and leaves a closed bag. The node table is :mod:`usv_tools.mission_graph`, shared with
+``launch/mission.launch.py``.
+
+The ROS domain is ``--domain-id`` or else one leased (fcntl lock in /tmp/usv-ros-domains, the
+same leases the test suite takes) for the mission's lifetime; ROS_AUTOMATIC_DISCOVERY_RANGE
+is LOCALHOST unless set in the environment.
+"""
+
+import argparse
+import contextlib
+from datetime import datetime
+import errno
+import fcntl
+import math
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+from usv_tools.mission_graph import CONTROLLERS
+from usv_tools.mission_graph import graph_nodes
+from usv_tools.mission_graph import MissionConfig
+from usv_tools.mission_graph import MODES
+from usv_tools.mission_graph import policy_nodes
+from usv_tools.mission_graph import recorder_node
+
+DOMAIN_LOCK_DIR = Path('/tmp/usv-ros-domains')
+DOMAIN_IDS = range(1, 101)
+STOP_GRACE_S = 5.0
+RECORDER_GRACE_S = 30.0
+READY_TIMEOUT_S = 60.0
+PROGRESS_PERIOD_S = 1.0
+INTERRUPTED = 130
+# The recorder logs this once its signal handlers are installed and the bag is created.
+RECORDER_READY = '[recorder]: recording '
+
+
+class MissionError(Exception):
+    """The mission cannot go on; the message says why."""
+
+
+class Interrupted(Exception):
+    """SIGINT or SIGTERM arrived."""
+
+
+def lease_domain():
+    """Return ``(domain_id, fd)``: a ROS domain id no other live process holds a lock on."""
+    DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    with contextlib.suppress(PermissionError):
+        DOMAIN_LOCK_DIR.chmod(0o1777)
+    ids = list(DOMAIN_IDS)
+    start = os.getpid() % len(ids)
+    for domain_id in ids[start:] + ids[:start]:
+        fd = os.open(DOMAIN_LOCK_DIR / f'{domain_id}.lock', os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as e:
+            os.close(fd)
+            if e.errno in (errno.EAGAIN, errno.EACCES):
+                continue
+            raise
+        os.ftruncate(fd, 0)
+        os.write(fd, f'{os.getpid()} usv_tools mission\n'.encode())
+        return domain_id, fd
+    raise MissionError(f'every ROS domain id {DOMAIN_IDS.start}..{DOMAIN_IDS.stop - 1} is '
+                       f'leased (see {DOMAIN_LOCK_DIR}); give --domain-id')
+
+
+class Child:
+    """One node process in its own process group, output to a log file."""
+
+    def __init__(self, spec, log_dir, env):
+        self.spec = spec
+        self.log_path = Path(log_dir) / f'{spec.name}.log'
+        with open(self.log_path, 'w', encoding='utf-8') as log:
+            self.popen = subprocess.Popen(
+                spec.ros2_run_args(), env=env, stdin=subprocess.DEVNULL, stdout=log,
+                stderr=subprocess.STDOUT, start_new_session=True)
+
+    @property
+    def running(self):
+        return self.popen.poll() is None
+
+    def signal_group(self, signum):
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(self.popen.pid, signum)
+
+    def group_alive(self):
+        """Whether any process of the group (the node or a child of it) is left."""
+        try:
+            os.killpg(self.popen.pid, 0)
+            return True
+        except (ProcessLookupError, PermissionError):
+            return False
+
+    def wait_for_log(self, text, timeout):
+        """Wait until text is in the log or the process ended; return whether it is."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with contextlib.suppress(OSError):
+                if text in self.log_path.read_text(errors='replace'):
+                    return True
+            if not self.running:
+                return False
+            time.sleep(0.05)
+        return False
+
+    def log_tail(self, lines=15):
+        with contextlib.suppress(OSError):
+            return '\n'.join(self.log_path.read_text(errors='replace').splitlines()[-lines:])
+        return ''
+
+
+def stop_children(children, grace):
+    """SIGINT every group, wait up to grace seconds, SIGKILL what is left; return leftovers."""
+    for child in children:
+        child.signal_group(signal.SIGINT)
+    deadline = time.monotonic() + grace
+    for child in children:
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            child.popen.wait(max(0.0, deadline - time.monotonic()))
+    killed = []
+    for child in children:
+        while child.running or child.group_alive():
+            if time.monotonic() < deadline:
+                time.sleep(0.05)
+                continue
+            killed.append(child.spec.name)
+            child.signal_group(signal.SIGKILL)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                child.popen.wait(grace)
+            break
+    return killed
+
+
+class Monitor:
+    """The runner's own node: graph checks, progress and the simulator's end marker."""
+
+    def __init__(self, domain_id, vessel_ids):
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+        from usv_formation_msgs.msg import FormationStatus
+        from usv_formation_msgs.msg import SimStatus
+        from usv_formation_msgs.msg import VesselCommand
+        from usv_sim import graph
+
+        self.context = Context()
+        rclpy.init(args=[], context=self.context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node('mission', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.sim_status = None
+        self.formation_status = None
+        self.node.create_subscription(SimStatus, graph.SIM_STATUS_TOPIC, self._on_sim,
+                                      graph.LATCHED_QOS)
+        self.node.create_subscription(FormationStatus, graph.FORMATION_STATUS_TOPIC,
+                                      self._on_formation, graph.STATUS_QOS)
+        # Declares every command topic (never published on) so that the recorder subscribes
+        # to it before the policy processes exist and gets each vessel's first command.
+        self._placeholders = [
+            self.node.create_publisher(VesselCommand, graph.command_topic(v), graph.COMMAND_QOS)
+            for v in vessel_ids]
+        self.recorded_topics = (
+            [graph.state_topic(v) for v in vessel_ids]
+            + [graph.command_topic(v) for v in vessel_ids]
+            + [graph.ROSTER_TOPIC, graph.SIM_STATUS_TOPIC, graph.CLOCK_TOPIC,
+               graph.FORMATION_STATUS_TOPIC])
+
+    def _on_sim(self, msg):
+        self.sim_status = msg
+
+    def _on_formation(self, msg):
+        self.formation_status = msg
+
+    def spin(self, seconds):
+        deadline = time.monotonic() + seconds
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return
+            self.executor.spin_once(timeout_sec=min(remaining, 0.05))
+
+    def not_yet_recorded(self):
+        """Return the topics the recorder does not subscribe to yet."""
+        return [t for t in self.recorded_topics
+                if not any(i.node_name == 'recorder'
+                           for i in self.node.get_subscriptions_info_by_topic(t))]
+
+    def progress(self):
+        """Return one progress line from the latest statuses (a SimStatus has arrived)."""
+        sim = self.sim_status
+        if sim is None:
+            return None
+        line = f'step {sim.step:4d}  leader to goal {sim.goal_distance:7.1f} m'
+        status = self.formation_status
+        if status is not None and status.followers:
+            worst = max(status.followers, key=lambda f: abs(f.distance_error))
+            angle = max(abs(f.angle_error) for f in status.followers)
+            line += (f'  worst follower error {abs(worst.distance_error):6.2f} m ({worst.id}), '
+                     f'{math.degrees(angle):5.2f} deg')
+        return line
+
+    def close(self):
+        import rclpy
+
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+        self.executor.shutdown()
+        rclpy.try_shutdown(context=self.context)
+
+
+class Mission:
+    """Start, watch and stop the processes of one mission."""
+
+    def __init__(self, config, output, domain_id, stop_event, out=sys.stdout):
+        self.config = config
+        self.output = Path(output)
+        self.domain_id = domain_id
+        self.stop_event = stop_event
+        self.out = out
+        self.log_dir = self.output / 'logs'
+        self.recorder = None
+        self.others = []
+        self.monitor = None
+        self.env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), PYTHONUNBUFFERED='1',
+                        RCUTILS_COLORIZED_OUTPUT='0')
+        self.env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        self.env.pop('ROS_LOCALHOST_ONLY', None)
+
+    def say(self, text):
+        print(f'[mission] {text}', file=self.out, flush=True)
+
+    def _check(self):
+        if self.stop_event.is_set():
+            raise Interrupted()
+        for child in [self.recorder] + self.others:
+            if child is not None and not child.running:
+                raise MissionError(f'{child.spec.name} exited with code {child.popen.returncode}'
+                                   f' (log {child.log_path}):\n{child.log_tail()}')
+
+    def _start(self, spec):
+        self._check()
+        self.others.append(Child(spec, self.log_dir, self.env))
+
+    def run(self):
+        """Run until the simulator's end marker; raise Interrupted or MissionError."""
+        from usv_formation.formation import load_formation
+
+        vessel_ids = load_formation(self.config.formation).ids
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        # Started even when a stop was already requested, so that there is always a bag.
+        self.recorder = Child(recorder_node(self.config), self.log_dir, self.env)
+        self.say(f'ROS_DOMAIN_ID={self.domain_id}; logs in {self.log_dir}')
+        self.monitor = Monitor(self.domain_id, vessel_ids)
+        for spec in graph_nodes(self.config):
+            self._start(spec)
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        while missing := self.monitor.not_yet_recorded():
+            self._check()
+            if time.monotonic() > deadline:
+                raise MissionError(f'the recorder did not subscribe to {missing} within '
+                                   f'{READY_TIMEOUT_S:g} s (log {self.recorder.log_path})')
+            self.monitor.spin(0.1)
+        self.say(f'recorder subscribed to the graph; starting the policies '
+                 f'({"fleet host" if self.config.fleet else f"{len(vessel_ids)} processes"}, '
+                 f'{self.config.controller})')
+        for spec in policy_nodes(self.config):
+            self._start(spec)
+        printed, printed_step = 0.0, None
+        while True:
+            self._check()
+            self.monitor.spin(0.05)
+            status = self.monitor.sim_status
+            now = time.monotonic()
+            if status is not None and status.step != printed_step and (
+                    status.done or now - printed >= PROGRESS_PERIOD_S):
+                self.say(self.monitor.progress())
+                printed, printed_step = now, status.step
+            if status is not None and status.done:
+                self.say(f'run ended at step {status.step} ({status.reason})')
+                return status
+
+    def shutdown(self):
+        """Stop the graph, then the recorder; close the runner's node. Idempotent."""
+        if self.others:
+            killed = stop_children(list(reversed(self.others)), STOP_GRACE_S)
+            if killed:
+                self.say(f'killed (SIGKILL) after {STOP_GRACE_S:g} s: {killed}')
+            self.others = []
+        if self.monitor is not None:
+            self.monitor.close()
+            self.monitor = None
+        if self.recorder is not None:
+            # A signal that arrives before the recorder installed its handlers would end it
+            # without a bag: let it get that far first.
+            self.recorder.wait_for_log(RECORDER_READY, READY_TIMEOUT_S)
+            if stop_children([self.recorder], RECORDER_GRACE_S):
+                self.say(f'the recorder did not close the bag within {RECORDER_GRACE_S:g} s '
+                         f'and was killed; see {self.recorder.log_path}')
+            self.recorder = None
+
+
+def parse_goal(text):
+    """``'X,Y'`` -> ``(x, y)`` (the evaluator's parser)."""
+    from usv_policy.evaluate import parse_goal as evaluator_parse_goal
+    return evaluator_parse_goal(text)
+
+
+def build_parser():
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--formation', default='params/formations/case3.yaml', metavar='FILE',
+                        help='formation YAML (default: %(default)s)')
+    parser.add_argument('--goal', type=parse_goal, metavar='X,Y',
+                        help="leader goal in m (default: the formation file's, else 450,450)")
+    parser.add_argument('--mode', choices=MODES, default='lockstep',
+                        help='lockstep: as fast as the graph answers, deterministic; '
+                             'realtime: one sample per 1/rate-factor wall seconds')
+    parser.add_argument('--rate-factor', type=float, default=1.0,
+                        help='realtime samples per wall second (1.0 = the real 1 Hz)')
+    parser.add_argument('--controller', choices=CONTROLLERS, default='ddpg')
+    parser.add_argument('--models', default='models', help='directory of the TorchScript actors')
+    parser.add_argument('--vessels', default='params/vessels.yaml', help='vessel limits YAML')
+    parser.add_argument('--max-steps', type=int, default=300, help='step limit of the run')
+    parser.add_argument('--fleet', action='store_true',
+                        help='host every policy node in one process (usv_policy fleet)')
+    parser.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    parser.add_argument('--split-duration', type=float, default=10.0,
+                        help='wall seconds per bag file (bounds what a SIGKILL loses)')
+    parser.add_argument('--output', metavar='DIR',
+                        help='output directory (default: output/<formation>-<controller>-'
+                             '<date>-<time>); gets bag/, metrics.json, plots/, logs/')
+    parser.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID (default: a free one)')
+    return parser
+
+
+def _config(args, parser):
+    from usv_formation.formation import CORNER_GOALS
+    from usv_formation.formation import FormationError
+    from usv_formation.formation import load_formation
+
+    try:
+        formation = load_formation(args.formation)
+    except (OSError, FormationError) as e:
+        parser.error(f'--formation: {e}')
+    if args.rate_factor <= 0 or not math.isfinite(args.rate_factor):
+        parser.error('--rate-factor must be a finite number > 0')
+    if args.max_steps < 1:
+        parser.error('--max-steps must be >= 1')
+    if args.split_duration <= 0:
+        parser.error('--split-duration must be > 0')
+    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+        parser.error('--domain-id must be in 0..232')
+    if args.controller == 'ddpg':
+        absent = [f'{role}.pt' for role in ('leader', 'left', 'right')
+                  if not (Path(args.models) / f'{role}.pt').is_file()]
+        if absent:
+            parser.error(f'--models {args.models}: no {", ".join(absent)} (train them with '
+                         '`ros2 run usv_policy train`, or use --controller classical)')
+    goal = args.goal or formation.goal or CORNER_GOALS[0]
+    output = Path(args.output or Path('output') / (
+        f'{formation.name}-{args.controller}-{datetime.now():%Y%m%d-%H%M%S}'))
+    if (output / 'bag').exists():
+        parser.error(f'--output {output}: holds a bag already; choose another directory')
+    config = MissionConfig(
+        formation=os.path.abspath(args.formation), goal=tuple(goal), mode=args.mode,
+        rate_factor=args.rate_factor, controller=args.controller,
+        models=os.path.abspath(args.models), vessels=os.path.abspath(args.vessels),
+        bag=os.path.abspath(output / 'bag'), storage=args.storage,
+        split_duration=args.split_duration, max_steps=args.max_steps, fleet=args.fleet)
+    return config, formation, output
+
+
+def analyze_mission(config, formation, output, out):
+    """Run the analyzer on the mission's bag; print the table; return the exit code."""
+    from usv_formation import kinematics
+    from usv_tools.analyze import analyze
+    from usv_tools.analyze import AnalysisError
+    from usv_tools.analyze import format_table
+    from usv_tools.analyze import write_outputs
+
+    json_path = output / 'metrics.json'
+    plots = output / 'plots'
+    try:
+        limits = kinematics.VesselLimits.from_yaml(config.vessels)
+        run, formation, goal, states = analyze(config.bag, formation, config.goal,
+                                               config.controller, limits)
+    except (AnalysisError, OSError, ValueError) as e:
+        print(f'[mission] analysis failed: {e}', file=out, flush=True)
+        return 1
+    write_outputs(run, formation, goal, states, json_path, plots)
+    print(format_table(run, formation), file=out)
+    print(f'bag:   {config.bag}\njson:  {json_path}\nplots: {plots}', file=out, flush=True)
+    return 0
+
+
+def main(argv=None):
+    """Command-line entry point (``ros2 run usv_tools mission``); return the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    stop = threading.Event()
+
+    def on_signal(signum, _frame):
+        if stop.is_set():
+            print('[mission] stopping, please wait (the recorder is closing the bag)',
+                  flush=True)
+        stop.set()
+
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, on_signal)
+    config, formation, output = _config(args, parser)
+    lease_fd = None
+    domain_id = args.domain_id
+    mission = None
+    code = 0
+    started = time.monotonic()
+    try:
+        if domain_id is None:
+            domain_id, lease_fd = lease_domain()
+        mission = Mission(config, output, domain_id, stop)
+        pace = f' x{config.rate_factor:g}' if config.mode == 'realtime' else ''
+        mission.say(f'{formation.name} to goal ({config.goal[0]:g}, {config.goal[1]:g}), '
+                    f'{config.mode}{pace}, {config.controller}; output {output}')
+        mission.run()
+    except Interrupted:
+        code = INTERRUPTED
+    except MissionError as e:
+        print(f'[mission] error: {e}', file=sys.stderr, flush=True)
+        code = 1
+    finally:
+        if mission is not None:
+            mission.shutdown()
+        if lease_fd is not None:
+            os.close(lease_fd)
+    elapsed = time.monotonic() - started
+    if code == INTERRUPTED:
+        print(f'[mission] interrupted after {elapsed:.1f} s; every process stopped; bag: '
+              f'{config.bag}', flush=True)
+        return code
+    if code:
+        return code
+    print(f'[mission] run and recording took {elapsed:.1f} s; analysing {config.bag}',
+          flush=True)
+    return analyze_mission(config, formation, output, sys.stdout)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,105 @@
+"""
+The nodes of a mission and their parameters: the one table the runner and the launch file use.
+
+``usv_tools.mission`` turns each :class:`NodeSpec` into ``ros2 run <package> <executable>
+--ros-args -r __ns:=<namespace> -p name:=value ...``; ``launch/mission.launch.py`` turns the
+same specs into ``launch_ros.actions.Node(package, executable, namespace, parameters)``.
+ROS-free (the formation file is read with the core only).
+"""
+
+from dataclasses import dataclass
+from dataclasses import field
+import os
+
+from usv_formation.formation import LEADER
+from usv_formation.formation import load_formation
+
+MODES = ('lockstep', 'realtime')
+CONTROLLERS = ('ddpg', 'classical')
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One process of the mission: what ``ros2 run`` or a launch Node needs."""
+
+    name: str
+    package: str
+    executable: str
+    namespace: str = ''
+    parameters: dict = field(default_factory=dict)
+
+    def ros2_run_args(self):
+        """``ros2 run`` command line of this node."""
+        args = ['ros2', 'run', self.package, self.executable, '--ros-args']
+        if self.namespace:
+            args += ['-r', f'__ns:={self.namespace}']
+        for key, value in self.parameters.items():
+            args += ['-p', f'{key}:={format_value(value)}']
+        return args
+
+
+def format_value(value):
+    """Return value as ``-p name:=value`` text that rclpy parses back to its type."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, (list, tuple)):
+        return '[' + ','.join(format_value(v) for v in value) + ']'
+    return str(value)
+
+
+@dataclass(frozen=True)
+class MissionConfig:
+    """What the user chooses for one mission; paths are made absolute by ``nodes``."""
+
+    formation: str
+    goal: tuple
+    mode: str = 'lockstep'
+    rate_factor: float = 1.0
+    controller: str = 'ddpg'
+    models: str = 'models'
+    vessels: str = 'params/vessels.yaml'
+    bag: str = 'bag'
+    storage: str = 'mcap'
+    split_duration: float = 10.0
+    max_steps: int = 300
+    fleet: bool = False
+
+
+def recorder_node(config):
+    """Return the recorder, first to start and last to stop."""
+    return NodeSpec('recorder', 'usv_tools', 'recorder', parameters={
+        'output': os.path.abspath(config.bag), 'all': True, 'storage': config.storage,
+        'split_duration': float(config.split_duration)})
+
+
+def graph_nodes(config):
+    """Return manager and simulator: what the recorder must see before a vessel moves."""
+    formation = os.path.abspath(config.formation)
+    vessels = os.path.abspath(config.vessels)
+    return [
+        NodeSpec('manager', 'usv_sim', 'manager', parameters={'formation': formation}),
+        NodeSpec('simulator', 'usv_sim', 'simulator', parameters={
+            'formation': formation, 'vessels': vessels,
+            'goal': [float(config.goal[0]), float(config.goal[1])], 'mode': config.mode,
+            'rate_factor': float(config.rate_factor), 'max_steps': int(config.max_steps)}),
+    ]
+
+
+def policy_nodes(config):
+    """Return one policy process per vessel of the formation, or the fleet host."""
+    formation_path = os.path.abspath(config.formation)
+    shared = {'controller': config.controller, 'models_dir': os.path.abspath(config.models),
+              'vessels': os.path.abspath(config.vessels)}
+    if config.fleet:
+        return [NodeSpec('fleet', 'usv_policy', 'fleet',
+                         parameters={'formation': formation_path, **shared})]
+    return [NodeSpec(vessel.id, 'usv_policy', 'leader' if vessel.role == LEADER else 'follower',
+                     namespace=f'/{vessel.id}', parameters=dict(shared))
+            for vessel in load_formation(formation_path).vessels]
+
+
+def mission_nodes(config):
+    """Return every node of the mission in start order: recorder, graph, policies."""
+    return [recorder_node(config)] + graph_nodes(config) + policy_nodes(config)

@@ -1,0 +1,96 @@
+"""The bag analyzer scores a recorded run exactly as the offline evaluator scores its own."""
+
+import json
+import math
+import subprocess
+import sys
+
+from bag_samples import evaluator_run
+from bag_samples import FORMATIONS
+from bag_samples import REPO_ROOT
+from bag_samples import write_run_bag
+import pytest
+
+
+def _plots(directory):
+    return {p.name: p.read_bytes() for p in sorted(directory.glob('*.png'))}
+
+
+def assert_same_figures(analyzed, expected):
+    """Every evaluator key equal, floats to the last bit (same states, same metric code)."""
+    for key, value in expected.items():
+        if isinstance(value, float) and math.isnan(value):
+            assert math.isnan(analyzed[key]), key
+        else:
+            assert analyzed[key] == value, key
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_analyzer_equals_evaluator_on_a_synthetic_bag(tmp_path, storage):
+    from usv_policy.evaluate import plot_run
+    from usv_tools.analyze import main
+
+    runs, trajectories = evaluator_run('case3', (450.0, 450.0))
+    formation, goal, states = trajectories[0]
+    bag = write_run_bag(tmp_path / 'bag', formation, goal, states, storage)
+    plot_run(formation, goal, states, runs[0], tmp_path / 'evaluator_plots')
+
+    out = tmp_path / 'out.json'
+    code = main([str(bag), '--json', str(out), '--plots', str(tmp_path / 'plots'),
+                 '--controller', 'classical', '--vessels', str(REPO_ROOT / 'params/vessels.yaml'),
+                 '--formation', str(FORMATIONS / 'case3.yaml')])
+    assert code == 0
+    analyzed = json.loads(out.read_text())['runs'][0]
+    assert_same_figures(analyzed, runs[0])
+    assert analyzed['commands']['usv3'] == {'count': states.shape[0] - 1, 'safe_fallback': 0,
+                                            'missing': 0, 'late': 0}
+    evaluator_plots = _plots(tmp_path / 'evaluator_plots')
+    assert len(evaluator_plots) == 2
+    assert _plots(tmp_path / 'plots') == evaluator_plots
+
+
+def test_analyzer_takes_formation_and_goal_from_the_roster(tmp_path):
+    from usv_tools.analyze import analyze
+
+    runs, trajectories = evaluator_run('case1', (50.0, 50.0))
+    formation, goal, states = trajectories[0]
+    bag = write_run_bag(tmp_path / 'case1', formation, goal, states)
+    run, rebuilt, rebuilt_goal, rebuilt_states = analyze(bag, controller='classical')
+    assert rebuilt.ids == formation.ids
+    assert rebuilt_goal == goal
+    assert (rebuilt_states == states).all()
+    assert_same_figures(run, runs[0])
+
+
+def test_analyzer_counts_fallback_missing_and_late_commands(tmp_path):
+    from usv_tools.analyze import analyze
+
+    _, trajectories = evaluator_run('case1', (450.0, 450.0), steps=20)
+    formation, goal, states = trajectories[0]
+    assert states.shape[0] == 21
+
+    def commands(vessel_id, step):
+        if vessel_id == 'usv1' and step in (3, 4):
+            return 'fallback'
+        if vessel_id == 'usv2' and step == 5:
+            return None
+        if vessel_id == 'usv0' and step == 7:
+            return 'late'
+        return 'ok'
+
+    bag = write_run_bag(tmp_path / 'bag', formation, goal, states, 'sqlite3', commands)
+    run, *_ = analyze(bag)
+    assert run['commands']['usv1']['safe_fallback'] == 2
+    assert run['commands']['usv2']['missing'] == 1
+    assert run['commands']['usv0'] == {'count': 20, 'safe_fallback': 0, 'missing': 0,
+                                       'late': 1}
+    assert (run['safe_fallback_commands'], run['missing_commands'],
+            run['late_commands']) == (2, 1, 1)
+
+
+def test_analyzer_command_line_errors_are_one_line(tmp_path):
+    result = subprocess.run([sys.executable, '-m', 'usv_tools.analyze', str(tmp_path / 'none')],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 1
+    assert result.stderr.strip().splitlines() == [
+        f'analyze: error: {tmp_path / "none"}: no such bag']

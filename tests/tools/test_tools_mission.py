@@ -1,0 +1,92 @@
+"""The mission runner: a whole run, and Ctrl-C at several moments, with nothing left behind."""
+
+import json
+from pathlib import Path
+import signal
+
+from bag_samples import evaluator_run
+import pytest
+from test_tools_analyze import assert_same_figures
+from test_tools_recorder import metadata
+from test_tools_recorder import read_bag
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+HAVE_MODELS = all((REPO_ROOT / 'models' / f'{role}.pt').is_file()
+                  for role in ('leader', 'left', 'right'))
+CONTROLLER = 'ddpg' if HAVE_MODELS else 'classical'
+
+
+def descendants_alive(pid_groups):
+    """Return the live processes of the given process groups (a /proc scan)."""
+    alive = []
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / 'stat').read_text().rsplit(')', 1)[1].split()
+        except OSError:
+            continue
+        state, pgid = fields[0], int(fields[2])
+        if pgid in pid_groups and state != 'Z':
+            alive.append(int(entry.name))
+    return alive
+
+
+def runner_children(runner_pid):
+    """Return the process groups of the runner's direct children (one per node)."""
+    groups = set()
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / 'stat').read_text().rsplit(')', 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == runner_pid:
+            groups.add(int(fields[2]))
+    return groups
+
+
+def start_mission(processes, tmp_path, ros_domain, *extra):
+    return processes.start(['ros2', 'run', 'usv_tools', 'mission',
+                            '--formation', 'params/formations/case1.yaml', '--goal', '450,450',
+                            '--controller', CONTROLLER, '--output', tmp_path / 'run',
+                            '--domain-id', ros_domain, *extra])
+
+
+@pytest.mark.ros
+def test_mission_runs_records_and_analyses(processes, tmp_path, ros_domain):
+    runner = start_mission(processes, tmp_path, ros_domain)
+    assert runner.wait(timeout=170) == 0, runner.describe()
+    out = tmp_path / 'run'
+    assert 'run ended at step' in runner.stdout
+    assert f'bag:   {out / "bag"}' in runner.stdout
+    assert 'worst follower error' in runner.stdout
+    (run,) = json.loads((out / 'metrics.json').read_text())['runs']
+    expected, _ = evaluator_run('case1', (450.0, 450.0), CONTROLLER)
+    assert_same_figures(run, expected[0])
+    assert run['missing_commands'] == 0 and run['late_commands'] == 0
+    assert len(list((out / 'plots').glob('*.png'))) == 2
+    assert metadata(out / 'bag')['storage_identifier'] == 'mcap'
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('moment', ['startup', 'policies', 'mid-run'])
+def test_ctrl_c_leaves_no_process_and_a_closed_bag(processes, tmp_path, ros_domain, moment):
+    # Realtime at 5 samples/s: the run lasts long enough to be interrupted in the middle.
+    runner = start_mission(processes, tmp_path, ros_domain, '--mode', 'realtime',
+                           '--rate-factor', '5')
+    pattern = {'startup': r'ROS_DOMAIN_ID=', 'policies': r'starting the policies',
+               'mid-run': r'step +[1-9]\d* +leader'}[moment]
+    runner.wait_for_line(pattern, timeout=120)
+    groups = runner_children(runner.popen.pid)
+    runner.popen.send_signal(signal.SIGINT)
+    assert runner.wait(timeout=60) == 130, runner.describe()
+    assert 'every process stopped' in runner.stdout
+    assert descendants_alive(groups | {runner.pgid}) == []
+    bag = tmp_path / 'run' / 'bag'
+    info = metadata(bag)  # closed: metadata.yaml was written
+    assert [p for p in bag.iterdir() if p.is_dir()] == []
+    read_bag(bag)
+    if moment == 'mid-run':
+        assert info['message_count'] > 0
