@@ -1,0 +1,214 @@
+"""Benchmark of the ROS 2 node graph (a script, not a test); writes output/bench_graph.json.
+
+::
+
+    source activate.sh
+    python benchmarks/bench_graph.py                       # full: 600 s of realtime
+    python benchmarks/bench_graph.py --duration 60 --steps 300
+
+1. Lockstep sim steps per second for 3, 6, 12 and 24 vessels (binary-tree formations: vessel
+   i follows vessel (i - 1) // 2, left for odd i), classical controller, with one process per
+   vessel and with the fleet host; the rate is taken between sample 10 and the last sample
+   from the simulator's /sim/status, so start-up is excluded.
+2. Realtime mode at rate_factor 1.0 with case3 for --duration seconds: the simulator's
+   state-publication -> command-arrival latency (p50, p99, max) and the missing commands.
+3. Resident memory (VmRSS) of every per-vessel process.
+"""
+
+import argparse
+import json
+import os
+from pathlib import Path
+import platform
+import signal
+import subprocess
+import sys
+import time
+
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+LOGS = ROOT / 'output' / 'bench_logs'
+
+
+def tree_formation(count, path):
+    """Write a ``count``-vessel binary-tree formation file and return its path."""
+    vessels = [{'id': 'usv0', 'type': 'leader', 'position': [250.0, 250.0]}]
+    for i in range(1, count):
+        parent = (i - 1) // 2
+        depth = (i + 1).bit_length() - 1
+        vessels.append({'id': f'usv{i}', 'type': 'left' if i % 2 else 'right',
+                        'follow': f'usv{parent}', 'distance': 30.0, 'angle_deg': 150.0,
+                        'position': [250.0 + (i % 2 * 2 - 1) * 30.0 * depth,
+                                     250.0 - 30.0 * depth - 5.0 * i]})
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump({'name': f'tree{count}', 'vessels': vessels}))
+    return path
+
+
+class Run:
+    """Processes of one graph run, all stopped with SIGINT at the end."""
+
+    def __init__(self):
+        self.processes = []
+        LOGS.mkdir(parents=True, exist_ok=True)
+
+    def start(self, *args):
+        log = LOGS / f'{len(self.processes):02d}_{args[1]}.log'
+        with open(log, 'w', encoding='utf-8') as stream:
+            process = subprocess.Popen(['ros2', 'run', *args], cwd=ROOT,
+                                       stdin=subprocess.DEVNULL, stdout=stream, stderr=stream,
+                                       start_new_session=True)
+        process.log = log
+        self.processes.append(process)
+        return process
+
+    def stop(self):
+        for process in reversed(self.processes):
+            if process.poll() is None:
+                os.killpg(process.pid, signal.SIGINT)
+        for process in self.processes:
+            try:
+                process.wait(10)
+            except subprocess.TimeoutExpired:
+                os.killpg(process.pid, signal.SIGKILL)
+
+
+def rss_mb(pid):
+    """Resident memory of a process in MB."""
+    with open(f'/proc/{pid}/status', encoding='ascii') as stream:
+        for line in stream:
+            if line.startswith('VmRSS:'):
+                return int(line.split()[1]) / 1024.0
+    return float('nan')
+
+
+class Monitor:
+    """The benchmark's own node: the newest /sim/status and when each step was seen."""
+
+    def __init__(self):
+        import rclpy
+        from rclpy.qos import DurabilityPolicy
+        from rclpy.qos import QoSProfile
+        from rclpy.qos import ReliabilityPolicy
+        from usv_formation_msgs.msg import SimStatus
+
+        self.rclpy = rclpy
+        rclpy.init()
+        self.node = rclpy.create_node('bench_graph')
+        self.status = None
+        self.seen = {}
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.node.create_subscription(SimStatus, '/sim/status', self._on_status, latched)
+
+    def _on_status(self, msg):
+        self.status = msg
+        self.seen.setdefault(msg.step, time.monotonic())
+
+    def reset(self):
+        self.status = None
+        self.seen = {}
+
+    def spin_until(self, predicate, timeout):
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                raise RuntimeError('benchmark run did not finish in time')
+            self.rclpy.spin_once(self.node, timeout_sec=0.1)
+
+
+def wait_started(process, text, timeout=60.0):
+    """Block until the process logs ``text``."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if text in process.log.read_text(errors='replace'):
+            return
+        time.sleep(0.05)
+    raise RuntimeError(f'{process.log} does not show {text!r}')
+
+
+def run_graph(monitor, formation_path, ids, host, mode, steps, duration=None):
+    """One run; returns (status, steps per second, rss of the policy processes)."""
+    monitor.reset()
+    run = Run()
+    try:
+        sim = run.start('usv_sim', 'simulator', '--ros-args', '-p',
+                        f'formation:={formation_path}', '-p', 'goal:=[250.0,100000.0]',
+                        '-p', f'mode:={mode}', '-p', f'max_steps:={steps}', '-p',
+                        'rate_factor:=1.0')
+        wait_started(sim, 'simulator: mode=')
+        manager = run.start('usv_sim', 'manager', '--ros-args', '-p',
+                            f'formation:={formation_path}')
+        wait_started(manager, 'formation manager:')
+        policies = []
+        if host == 'fleet':
+            policies.append(run.start('usv_policy', 'fleet', '--ros-args', '-p',
+                                      f'formation:={formation_path}', '-p',
+                                      'controller:=classical', '-p', 'executor:=events'))
+        else:
+            for i, vid in enumerate(ids):
+                policies.append(run.start('usv_policy', 'leader' if i == 0 else 'follower',
+                                          '--ros-args', '-p', f'vessel_id:={vid}', '-p',
+                                          'controller:=classical'))
+        timeout = (duration or 0) * 1.5 + 600.0
+        monitor.spin_until(lambda: monitor.status is not None and monitor.status.done, timeout)
+        memory = [rss_mb(p.pid) for p in policies]
+        seen = monitor.seen
+        first = min(k for k in seen if k >= 10)
+        rate = (monitor.status.step - first) / max(seen[monitor.status.step] - seen[first], 1e-9)
+        return monitor.status, rate, memory
+    finally:
+        run.stop()
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--duration', type=float, default=600.0,
+                        help='realtime run length in seconds (the issue asks for 600)')
+    parser.add_argument('--steps', type=int, default=300, help='lockstep samples per run')
+    parser.add_argument('--sizes', default='3,6,12,24')
+    parser.add_argument('--out', default=str(ROOT / 'output' / 'bench_graph.json'))
+    args = parser.parse_args()
+    os.environ.setdefault('ROS_DOMAIN_ID', '91')
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    monitor = Monitor()
+    result = {'machine': {'cpus': os.cpu_count(), 'platform': platform.platform(),
+                          'python': sys.version.split()[0],
+                          'load_average_start': os.getloadavg()},
+              'lockstep': [], 'realtime': None}
+    out_dir = ROOT / 'output' / 'bench_formations'
+    for size in (int(s) for s in args.sizes.split(',')):
+        path = tree_formation(size, out_dir / f'tree{size}.yaml')
+        ids = [f'usv{i}' for i in range(size)]
+        for host in ('processes', 'fleet'):
+            status, rate, memory = run_graph(monitor, path, ids, host, 'lockstep', args.steps)
+            missing = sum(c.missing for c in status.vessels)
+            entry = {'vessels': size, 'host': host, 'steps': status.step,
+                     'steps_per_s': round(rate, 1), 'missing': missing,
+                     'rss_mb_per_process': [round(m, 1) for m in memory]}
+            result['lockstep'].append(entry)
+            print(json.dumps(entry), flush=True)
+    case3 = ROOT / 'params' / 'formations' / 'case3.yaml'
+    steps = int(args.duration)
+    status, _, memory = run_graph(monitor, case3, [f'usv{i}' for i in range(6)], 'processes',
+                                  'realtime', steps, args.duration)
+    result['realtime'] = {
+        'formation': 'case3', 'rate_factor': 1.0, 'duration_s': args.duration,
+        'steps': status.step, 'latency_p50_ms': status.latency_p50_ms,
+        'latency_p99_ms': status.latency_p99_ms, 'latency_max_ms': status.latency_max_ms,
+        'missed_steps': sum(c.missing for c in status.vessels),
+        'rejected': sum(c.rejected_step + c.rejected_nonfinite for c in status.vessels),
+        'rss_mb_per_process': [round(m, 1) for m in memory]}
+    print(json.dumps(result['realtime']), flush=True)
+    result['machine']['load_average_end'] = os.getloadavg()
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(result, indent=2) + '\n')
+    print(f'wrote {args.out}')
+    monitor.node.destroy_node()
+    monitor.rclpy.shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,9 @@
+# Parameters of every policy node (leader, follower and the fleet host's nodes), whatever
+# their namespace: ros2 run usv_policy follower --ros-args --params-file params/policy.yaml
+/**:
+  ros__parameters:
+    controller: ddpg               # ddpg (models_dir/<role>.pt) | classical
+    models_dir: models             # below the cwd, else below the repository root
+    vessels: params/vessels.yaml
+    stale_after: 1                 # samples a followed state may lag before the safe command
+    pair_timeout: 0.25             # wall s to wait for the followed state of a step

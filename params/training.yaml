@@ -1,0 +1,52 @@
+# Training configuration of usv_policy.train (the TrainConfig dataclass; every field listed).
+# `ros2 run usv_policy train` reads this file; override any field with `--set key=value` or
+# `--key value`. Values marked PAPER are Table I / Table II / Section 3.2 of the paper;
+# values marked DEPARTURE are named options whose evidence is in models/TRAINING.md.
+
+seed: 1
+formation: params/formations/training.yaml  # PAPER: the Table II triangle
+vessels: params/vessels.yaml                       # Table II limits (see that file)
+total_steps: 25000         # batched env steps (x num_envs formations each)
+
+# Table I (PAPER)
+actor_lr: 1.0e-4
+critic_lr: 1.0e-3
+tau: 0.001
+gamma: 0.99
+buffer_size: 100000        # per role
+batch_size: 128
+hidden: [400, 300]
+
+# Eq. (25) OU exploration noise (PAPER), in the normalised action space [-1, 1]
+ou_mu: 0.0
+ou_theta: 0.15
+ou_sigma: 0.2
+
+# Episode, Table II / Section 4.1 (PAPER)
+max_steps: 200
+goal_tolerance: 5.0
+area: [0.0, 0.0, 500.0, 500.0]
+
+# DEPARTURES (defaults in the dataclass are the paper's)
+num_envs: 16               # parallel formations (paper: 1)
+updates_per_step: 1        # fused updates of all roles per batched step (paper: 1)
+follower_layout: relative  # no absolute headings, no wrap at +-pi (paper: 'paper', eq. 17)
+obs_scale: 5.0             # fixed input gain, baked into the exported actors (paper: 1)
+reward_scale: 1.0          # (paper: 1)
+heading_weight: 0.0        # extra -w |wrap(phi_n - phi_m)| follower reward (paper: 0)
+noise_final: 0.3           # OU sigma multiplier reached at the end, linear (paper: 1)
+lr_final: 0.3              # learning-rate multiplier reached at the end, linear (paper: 1)
+start_jitter_fraction: 0.0  # share of episodes with followers moved off the Table II start
+start_jitter_m: 20.0        # ... uniformly within this radius (paper: 0)
+start_heading_jitter_deg: 30.0  # ... and heading (paper: 0)
+start_speed_jitter: 2.0     # ... and speed, m/s (paper: 0)
+learning_starts: 1000      # transitions per role before the first update
+hidden_matmul: bfloat16    # 400x300 products in bfloat16 (AMX); parameters stay float32
+
+# Bookkeeping
+run_name: ''               # default seed<seed>-<date>
+checkpoint_dir: checkpoints
+checkpoint_every: 2500
+log_every_s: 30.0
+threads: 1                 # torch threads; 1 is robust on a shared 2-core machine
+export_dir: models

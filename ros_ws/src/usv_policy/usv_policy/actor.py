@@ -1,0 +1,173 @@
+"""Load and run the trained TorchScript actors: the one loader of the evaluator and the nodes.
+
+A model is two files side by side in the models directory: ``<role>.pt`` (TorchScript,
+raw observation -> physical action) and ``<role>.json`` (metadata). :func:`load_actor`
+checks the metadata against what the caller will feed (role, observation layout name,
+version, fields and size, action names, units and bounds) and refuses a mismatch with an
+:class:`ActorMetadataError` naming the file and the field. Section 4.4's copying rule:
+every left follower runs ``left.pt``, every right follower ``right.pt``
+(:func:`model_role`).
+"""
+
+import json
+import math
+import os
+import warnings
+
+import numpy as np
+import torch
+from torch import nn
+from usv_formation import mdp
+
+ROLES = ('leader', 'left', 'right')
+METADATA_VERSION = 1
+_ACTION_NAMES = {
+    'leader': [('turn_rate', 'rad/s')],
+    'left': [('acceleration', 'm/s^2'), ('turn_rate', 'rad/s')],
+    'right': [('acceleration', 'm/s^2'), ('turn_rate', 'rad/s')],
+}
+
+
+class ActorMetadataError(ValueError):
+    """A model file whose metadata does not match what it would be fed."""
+
+
+class ExportedActor(nn.Module):
+    """Raw observation ``(D,)`` or ``(B, D)`` -> physical action, as shipped in TorchScript.
+
+    ``obs_scale`` multiplies the observation (fixed input normalisation), ReLU hidden
+    layers follow, and ``tanh`` times ``action_bound`` gives the action in physical units.
+    """
+
+    def __init__(self, weights, biases, obs_scale, action_bound):
+        super().__init__()
+        layers = []
+        for i, (weight, bias) in enumerate(zip(weights, biases)):
+            linear = nn.Linear(weight.shape[0], weight.shape[1])
+            with torch.no_grad():
+                linear.weight.copy_(weight.t())
+                linear.bias.copy_(bias)
+            layers.append(linear)
+            if i < len(weights) - 1:
+                layers.append(nn.ReLU())
+        self.net = nn.Sequential(*layers)
+        self.register_buffer('obs_scale', obs_scale.float())
+        self.register_buffer('action_bound', action_bound.float())
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """Map raw observations to physical actions (same leading shape)."""
+        return torch.tanh(self.net(obs * self.obs_scale)) * self.action_bound
+
+
+def model_role(vessel_role):
+    """Model file role for a vessel of ``vessel_role`` (Section 4.4 copying rule)."""
+    if vessel_role not in ROLES:
+        raise ValueError(f'unknown vessel role {vessel_role!r}; known: {list(ROLES)}')
+    return vessel_role
+
+
+def expected_layout(role, follower_layout):
+    """Observation layout a vessel of ``role`` is fed (followers: ``follower_layout``)."""
+    return mdp.LEADER_LAYOUT if role == 'leader' else mdp.follower_layout(follower_layout)
+
+
+def expected_bounds(role, limits):
+    """Physical action bounds of ``role`` under :class:`VesselLimits` ``limits``."""
+    if role == 'leader':
+        return [limits.leader_turn_rate_max]
+    return [limits.follower_accel_max, limits.follower_turn_rate_max]
+
+
+class Actor:
+    """A loaded, validated actor: ``actor(observation) -> physical action`` (numpy).
+
+    Attributes:
+        role, path, metadata, layout (:class:`usv_formation.mdp.ObservationLayout`),
+        module (the TorchScript module).
+    """
+
+    def __init__(self, path, metadata, layout, module):
+        self.path = path
+        self.metadata = metadata
+        self.role = metadata['role']
+        self.layout = layout
+        self.module = module
+
+    def __call__(self, observation):
+        """``(D,)`` or ``(B, D)`` raw observation -> ``(A,)`` or ``(B, A)`` float64 action."""
+        observation = np.asarray(observation, dtype=np.float32)
+        if observation.shape[-1] != self.layout.size:
+            raise ValueError(f'{self.path}: observation has {observation.shape[-1]} entries, '
+                             f'layout {self.layout.name!r} has {self.layout.size}')
+        with torch.no_grad():
+            action = self.module(torch.from_numpy(observation))
+        return action.numpy().astype(np.float64)
+
+
+def _mismatch(path, field, found, expected):
+    return ActorMetadataError(f'{path}: metadata field {field!r} is {found!r}, '
+                              f'but the caller feeds {expected!r}')
+
+
+def validate_metadata(path, metadata, role, layout, bounds):
+    """Raise :class:`ActorMetadataError` unless ``metadata`` matches the caller's feed."""
+    if metadata.get('metadata_version') != METADATA_VERSION:
+        raise _mismatch(path, 'metadata_version', metadata.get('metadata_version'),
+                        METADATA_VERSION)
+    if metadata.get('role') != role:
+        raise _mismatch(path, 'role', metadata.get('role'), role)
+    found = metadata.get('observation_layout') or {}
+    wanted = layout.as_dict() | {'size': layout.size}
+    for key in ('name', 'version', 'size', 'fields'):
+        if found.get(key) != wanted[key]:
+            raise _mismatch(path, f'observation_layout.{key}', found.get(key), wanted[key])
+    actions = metadata.get('actions') or []
+    names = _ACTION_NAMES[role]
+    if [(a.get('name'), a.get('unit')) for a in actions] != names:
+        raise _mismatch(path, 'actions', [(a.get('name'), a.get('unit')) for a in actions],
+                        names)
+    for action, bound in zip(actions, bounds):
+        for key, value in (('min', -bound), ('max', bound)):
+            if not math.isclose(action.get(key, math.nan), value, rel_tol=1e-6, abs_tol=1e-9):
+                raise _mismatch(path, f'actions.{action["name"]}.{key}', action.get(key), value)
+
+
+def load_actor(models_dir, role, follower_layout, limits):
+    """Load ``<models_dir>/<role>.pt`` after validating ``<role>.json`` beside it.
+
+    Args:
+        models_dir: directory holding the model files.
+        role: ``'leader'``, ``'left'`` or ``'right'`` (see :func:`model_role`).
+        follower_layout: name of the follower observation layout the caller computes.
+        limits: :class:`usv_formation.kinematics.VesselLimits` the actions must respect.
+
+    Raises:
+        FileNotFoundError: a file is missing.
+        ActorMetadataError: the metadata does not match what the caller will feed.
+    """
+    role = model_role(role)
+    path = os.path.join(models_dir, f'{role}.pt')
+    meta_path = os.path.join(models_dir, f'{role}.json')
+    for needed in (path, meta_path):
+        if not os.path.isfile(needed):
+            raise FileNotFoundError(f'model file {needed} not found')
+    try:
+        with open(meta_path, encoding='utf-8') as stream:
+            metadata = json.load(stream)
+    except json.JSONDecodeError as error:
+        raise ActorMetadataError(f'{meta_path}: not valid JSON ({error})') from None
+    if not isinstance(metadata, dict):
+        raise ActorMetadataError(f'{meta_path}: expected a JSON object')
+    layout = expected_layout(role, follower_layout)
+    validate_metadata(meta_path, metadata, role, layout, expected_bounds(role, limits))
+    with warnings.catch_warnings():
+        # TorchScript is deprecated in torch 2.13; it is still the shipped model format.
+        warnings.simplefilter('ignore', DeprecationWarning)
+        module = torch.jit.load(path, map_location='cpu')
+    module.eval()
+    return Actor(path, metadata, layout, module)
+
+
+def load_actors(models_dir, follower_layout, limits):
+    """All three roles, keyed by role."""
+    return {role: load_actor(models_dir, role, follower_layout, limits) for role in ROLES}

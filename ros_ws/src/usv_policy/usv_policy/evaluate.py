@@ -1,0 +1,203 @@
+r"""Evaluate DDPG actors or the classical baseline on formation files, without ROS.
+
+::
+
+    ros2 run usv_policy evaluate                                 # case1..case4, 4 corners
+    ros2 run usv_policy evaluate --formation params/formations/case3.yaml --goal 50,50 \\
+        --controller classical --json output/eval.json --plots output/plots
+
+Actors are loaded with :func:`usv_policy.actor.load_actors` (the policy nodes' loader) and
+the copying rule of Section 4.4; each run follows :func:`usv_policy.rollout.run_formation`
+and is scored with :func:`usv_formation.metrics.summarize_run`. The JSON is
+``{"runs": [{"formation", "goal", "controller", "reached", "steps", "leader_time_ratio",
+"min_separation_m", "followers": {id: {"mean_abs_distance_error_m",
+"mean_abs_angle_error_deg", "settle_step"}}}]}``.
+"""
+
+import argparse
+import json
+import math
+import os
+import sys
+
+import numpy as np
+from usv_formation import classical, kinematics, metrics
+from usv_formation.formation import CORNER_GOALS, LEADER, load_formation
+from usv_policy.rollout import DdpgController, run_formation
+
+DEFAULT_FORMATIONS = [f'params/formations/case{i}.yaml' for i in range(1, 5)]
+
+
+def model_follower_layout(models_dir):
+    """Follower layout named in ``<models_dir>/left.json`` (validated again on load)."""
+    path = os.path.join(models_dir, 'left.json')
+    with open(path, encoding='utf-8') as stream:
+        return json.load(stream)['observation_layout']['name']
+
+
+def parse_goal(text):
+    """``'X,Y'`` -> ``(x, y)``."""
+    try:
+        x, y = (float(v) for v in text.split(','))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'goal must be X,Y in metres, got {text!r}') from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise argparse.ArgumentTypeError(f'goal must be finite, got {text!r}')
+    return x, y
+
+
+def evaluate(formation_paths, goals, controller_name, models_dir, steps, limits,
+             goal_tolerance=5.0, follower_layout=None):
+    """Run every formation to every goal; return ``(runs, states)`` (JSON rows, arrays)."""
+    runs, trajectories = [], []
+    for path in formation_paths:
+        formation = load_formation(path)
+        if controller_name == 'ddpg':
+            layout = follower_layout or model_follower_layout(models_dir)
+            controller = DdpgController(formation, limits, models_dir, layout)
+        else:
+            controller = classical.ClassicalController(formation, limits)
+        for goal in goals:
+            states = run_formation(formation, goal, controller, limits, steps, goal_tolerance)
+            summary = metrics.summarize_run(formation, states, goal, limits, goal_tolerance)
+            runs.append({'formation': formation.name, 'goal': [float(goal[0]), float(goal[1])],
+                         'controller': controller_name, **summary})
+            trajectories.append((formation, goal, states))
+    return runs, trajectories
+
+
+def plot_run(formation, goal, states, run, out_dir):
+    """Figs. 11-19 style: trajectories, and per follower speed, heading and errors."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    from matplotlib import pyplot as plt
+
+    os.makedirs(out_dir, exist_ok=True)
+    stem = (f'{run["formation"]}_{run["controller"]}_goal_{goal[0]:.0f}_{goal[1]:.0f}')
+    fig, ax = plt.subplots(figsize=(6, 6))
+    for i, vessel in enumerate(formation.vessels):
+        ax.plot(states[:, i, 0], states[:, i, 1], lw=2 if vessel.role == LEADER else 1,
+                label=f'{vessel.id} ({vessel.role})')
+        ax.plot(states[0, i, 0], states[0, i, 1], 'ko', ms=3)
+    ax.plot(*goal, 'r*', ms=14, label='goal')
+    ax.set(xlabel='x (m)', ylabel='y (m)', aspect='equal',
+           title=f'{run["formation"]} {run["controller"]}: goal {goal}')
+    ax.legend(fontsize=7)
+    fig.savefig(os.path.join(out_dir, stem + '_trajectory.png'), dpi=90)
+    plt.close(fig)
+
+    distance_error, angle_error = metrics.follower_errors(formation, states)
+    followers = [i for i, v in enumerate(formation.vessels) if v.role != LEADER]
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
+    panels = [(axes[0, 0], states[:, followers, 2], 'speed (m/s)'),
+              (axes[0, 1], np.degrees(np.unwrap(states[:, followers, 3], axis=0)),
+               'heading (deg)'),
+              (axes[1, 0], distance_error, 'distance error (m)'),
+              (axes[1, 1], np.degrees(angle_error), 'angle error (deg)')]
+    for ax, values, label in panels:
+        for column, i in enumerate(followers):
+            ax.plot(values[:, column], label=formation.vessels[i].id)
+        ax.set(ylabel=label, xlabel='step')
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(f'{run["formation"]} {run["controller"]}: goal {goal}')
+    fig.tight_layout()
+    fig.savefig(os.path.join(out_dir, stem + '_followers.png'), dpi=90)
+    plt.close(fig)
+
+
+def print_table(runs, stream=sys.stdout):
+    """Human-readable summary: worst follower per run and the averages."""
+    distances, angles = [], []
+    for run in runs:
+        values = run['followers'].values()
+        d = [v['mean_abs_distance_error_m'] for v in values]
+        a = [v['mean_abs_angle_error_deg'] for v in values]
+        distances += d
+        angles += a
+        print(f'{run["formation"]:>10} {run["controller"]:>9} goal {run["goal"]} '
+              f'reached {run["reached"]!s:5} steps {run["steps"]:3d} '
+              f'ratio {run["leader_time_ratio"]:.3f} sep {run["min_separation_m"]:5.1f} m '
+              f'max derr {max(d, default=0):.2f} m max aerr {max(a, default=0):.2f} deg',
+              file=stream)
+    if distances:
+        print(f'mean over runs and followers: {np.mean(distances):.3f} m, '
+              f'{np.mean(angles):.3f} deg', file=stream)
+
+
+def summarize(runs):
+    """Worst and mean follower errors over ``runs`` (the figures kept in the metadata)."""
+    values = [v for run in runs for v in run['followers'].values()]
+    distance = [v['mean_abs_distance_error_m'] for v in values]
+    angle = [v['mean_abs_angle_error_deg'] for v in values]
+    return {
+        'runs': len(runs),
+        'formations': sorted({run['formation'] for run in runs}),
+        'all_reached': all(run['reached'] for run in runs),
+        'max_leader_time_ratio': max(run['leader_time_ratio'] for run in runs),
+        'min_separation_m': min(run['min_separation_m'] for run in runs),
+        'mean_abs_distance_error_m': float(np.mean(distance)),
+        'mean_abs_angle_error_deg': float(np.mean(angle)),
+        'worst_abs_distance_error_m': float(np.max(distance)),
+        'worst_abs_angle_error_deg': float(np.max(angle)),
+    }
+
+
+def record_evaluation(models_dir, runs):
+    """Add ``summarize(runs)`` to every ``<role>.json`` under ``evaluation``.
+
+    The entry's key names the formations and the goals, e.g. ``case1+case2 @ 450,450 50,50``.
+    """
+    summary = summarize(runs)
+    goals = sorted({f'{run["goal"][0]:g},{run["goal"][1]:g}' for run in runs})
+    key = '+'.join(summary['formations']) + ' @ ' + ' '.join(goals)
+    for role in ('leader', 'left', 'right'):
+        path = os.path.join(models_dir, f'{role}.json')
+        with open(path, encoding='utf-8') as stream:
+            meta = json.load(stream)
+        meta.setdefault('evaluation', {})[key] = summary
+        with open(path, 'w', encoding='utf-8') as stream:
+            json.dump(meta, stream, indent=2)
+            stream.write('\n')
+
+
+def main(argv=None):
+    """Command-line entry point (``ros2 run usv_policy evaluate``)."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--formation', action='append', metavar='FILE',
+                        help='formation YAML, repeatable (default case1..case4)')
+    parser.add_argument('--goal', action='append', type=parse_goal, metavar='X,Y',
+                        help='leader goal, repeatable (default the four corner goals)')
+    parser.add_argument('--controller', choices=('ddpg', 'classical'), default='ddpg')
+    parser.add_argument('--models', default='models', help='models directory')
+    parser.add_argument('--vessels', default='params/vessels.yaml', help='vessel limits')
+    parser.add_argument('--steps', type=int, default=300, help='step limit per run')
+    parser.add_argument('--goal-tolerance', type=float, default=5.0, help='arrival radius (m)')
+    parser.add_argument('--json', help='write the runs here')
+    parser.add_argument('--plots', help='write Figs. 11-19 style PNGs into this directory')
+    parser.add_argument('--record', action='store_true',
+                        help='store the summary under "evaluation" in every <role>.json')
+    args = parser.parse_args(argv)
+    if args.steps < 1:
+        parser.error('--steps must be >= 1')
+    limits = kinematics.VesselLimits.from_yaml(args.vessels)
+    runs, trajectories = evaluate(args.formation or DEFAULT_FORMATIONS,
+                                  args.goal or list(CORNER_GOALS), args.controller,
+                                  args.models, args.steps, limits, args.goal_tolerance)
+    print_table(runs)
+    if args.json:
+        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
+        with open(args.json, 'w', encoding='utf-8') as stream:
+            json.dump({'runs': runs}, stream, indent=2)
+            stream.write('\n')
+    if args.record and args.controller == 'ddpg':
+        record_evaluation(args.models, runs)
+    if args.plots:
+        for (formation, goal, states), run in zip(trajectories, runs):
+            plot_run(formation, goal, states, run, args.plots)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

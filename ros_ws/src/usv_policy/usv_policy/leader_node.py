@@ -1,0 +1,34 @@
+"""``ros2 run usv_policy leader``: the policy node of the formation's leader.
+
+::
+
+    ros2 run usv_policy leader --ros-args -r __ns:=/usv0 -p controller:=classical
+
+With a vessel id that is in the roster it takes that slot; with none (or an id the roster
+lacks) it joins an empty formation as its leader. See :mod:`usv_policy.policy_node`.
+"""
+
+import sys
+
+from usv_policy.policy_node import PolicyNode
+from usv_sim import graph
+
+
+class LeaderNode(PolicyNode):
+    """Policy node that joins as the leader when it is not in the roster yet."""
+
+    join_as_leader = True
+
+    def __init__(self, **kwargs):
+        super().__init__('leader', **kwargs)
+
+
+def main(args=None):
+    """Entry point of ``ros2 run usv_policy leader``."""
+    vessel_id = graph.cli_parameter(args, 'vessel_id')
+    namespace = f'/{vessel_id}' if vessel_id and not graph.vessel_id_error(vessel_id) else None
+    return graph.run_node(lambda: LeaderNode(namespace=namespace), args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,400 @@
+"""The policy node of one vessel; ``leader_node`` and ``follower_node`` start it.
+
+One node class serves every role, because the role is the manager's to give and may change
+at runtime (``/formation/set_formation``): the node answers each of its own ``/<id>/state``
+samples ``k`` with exactly one ``/<id>/cmd`` stamped with step ``k``, computed from its own
+state and the followed vessel's state of the same step (the leader: its goal), with
+:func:`usv_policy.rollout.vessel_command` and the actor loader of the offline evaluator
+(``controller:=ddpg``) or the core's classical baseline (``controller:=classical``).
+
+Start: with a vessel id (``-p vessel_id:=usv1`` or ``-r __ns:=/usv1``) that is in the latched
+roster, the node takes that slot; otherwise it asks ``/formation/join`` (``follow``, ``side``,
+``distance``, ``angle_deg``, ``spawn``; an empty id lets the manager pick one) and exits with
+code 1 and the manager's reason when refused.
+
+Degraded inputs: when the followed state of step ``k`` has not come ``pair_timeout`` wall
+seconds after the own state, the newest followed state is used if it is at most
+``stale_after`` samples old; otherwise, or when a state is not finite, the node sends the safe
+command (turn rate 0, acceleration towards the formation speed, ``safe_fallback`` set) and
+logs once until the inputs recover.
+"""
+
+import math
+
+import numpy as np
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.task import Future
+from usv_formation import classical
+from usv_formation import kinematics
+from usv_formation.formation import LEADER
+from usv_formation.formation import SIDE_OF_ROLE
+from usv_formation_msgs.msg import FormationAssignment
+from usv_formation_msgs.msg import FormationRoster
+from usv_formation_msgs.msg import VesselCommand
+from usv_formation_msgs.msg import VesselState
+from usv_formation_msgs.srv import JoinFormation
+from usv_sim import graph
+
+CONTROLLERS = ('ddpg', 'classical')
+_SIDES = {'any': JoinFormation.Request.ROLE_ANY, 'left': JoinFormation.Request.ROLE_LEFT,
+          'right': JoinFormation.Request.ROLE_RIGHT}
+# Actors are shared by every node of a process (fleet host): one load per file.
+_ACTORS = {}
+
+
+class VesselController:
+    """One vessel's per-step law: the evaluator's DDPG step or the classical baseline.
+
+    ROS-free: ``command`` takes what a policy node has at sample k (own state, the followed
+    vessel's state at k and, for the classical follower's feed-forward, at k - 1, the goal
+    or the slot) and returns ``(accel, turn_rate)``, exactly as the offline evaluator's loop
+    computes it for that vessel.
+    """
+
+    def __init__(self, kind, models_dir, limits):
+        self.kind = kind
+        self.models_dir = models_dir
+        self.limits = limits
+        self.follower_layout = None
+        if kind == 'ddpg':
+            import torch
+            from usv_policy.evaluate import model_follower_layout
+
+            # Batch-1 forward passes gain nothing from threads; the cores are shared.
+            torch.set_num_threads(1)
+            self.follower_layout = model_follower_layout(models_dir)
+
+    def prepare(self, role):
+        """Load (once per process) the actor of ``role``; raises on a missing/bad model."""
+        if self.kind != 'ddpg':
+            return None
+        from usv_policy.actor import load_actor
+        from usv_policy.actor import model_role
+
+        key = (self.models_dir, model_role(role), self.follower_layout)
+        if key not in _ACTORS:
+            _ACTORS[key] = load_actor(self.models_dir, key[1], self.follower_layout,
+                                      self.limits)
+        return _ACTORS[key]
+
+    def command(self, role, own, followed=None, followed_previous=None, goal=None, slot=None):
+        """``(accel, turn_rate)`` of a vessel of ``role`` at this sample."""
+        if self.kind == 'ddpg':
+            from usv_policy.rollout import vessel_command
+
+            return vessel_command(self.prepare(role), role, own, followed, goal, slot,
+                                  self.limits, self.follower_layout)
+        if role == LEADER:
+            return 0.0, float(classical.leader_action(own, np.asarray(goal), self.limits))
+        accel, turn_rate = classical.follower_action(
+            own, followed, followed_previous, SIDE_OF_ROLE[role], slot[0], slot[1],
+            self.limits)
+        return float(accel), float(turn_rate)
+
+    def safe_command(self, role, own):
+        """Hold heading; accelerate towards the formation speed within the limits."""
+        if role == LEADER or not math.isfinite(own[2]):
+            return 0.0, 0.0
+        limits = self.limits
+        accel = (limits.formation_speed - own[2]) / limits.sample_time
+        return float(np.clip(accel, -limits.follower_accel_max, limits.follower_accel_max)), 0.0
+
+
+def _side_check(value, _values=None):
+    return None if value in _SIDES else f'must be one of {sorted(_SIDES)}'
+
+
+class PolicyNode(Node):
+    """A vessel's policy node; subclasses set the node name and how it joins."""
+
+    join_as_leader = False
+
+    def __init__(self, node_name, **kwargs):
+        kwargs.setdefault('parameter_overrides', []).append(
+            Parameter('use_sim_time', value=True))
+        super().__init__(node_name, **kwargs)
+        params = graph.ValidatedParameters(self, self._on_parameters_changed)
+        declare = params.declare
+        declare('vessel_id', '', 'Vessel id (e.g. usv1); empty: the last part of the node '
+                'namespace, else the manager assigns the next free one.', read_only=True,
+                check=lambda v, _=None: graph.vessel_id_error(v) if v else None)
+        declare('follow', '', 'Joining follower: id of the vessel to follow.', read_only=True)
+        declare('side', 'any', "Joining follower: 'any' (the free side, left first), 'left' "
+                "or 'right'.", read_only=True, check=_side_check)
+        declare('distance', 0.0, 'Joining follower: formation distance (m); 0 = the '
+                "formation's default.", read_only=True, float_range=(0.0, 10000.0))
+        declare('angle_deg', 0.0, 'Joining follower: formation angle (deg, (0, 180]); 0 = the '
+                "formation's default.", read_only=True, float_range=(0.0, 180.0))
+        declare('spawn', True, 'Joining vessel: ask the simulator to spawn it.', read_only=True)
+        declare('controller', 'ddpg', "'ddpg' (models_dir/<role>.pt) or 'classical'.",
+                read_only=True, check=graph.one_of(*CONTROLLERS))
+        declare('models_dir', 'models', 'Directory of leader/left/right .pt and .json; '
+                'relative paths are looked up below the cwd, then the repository root '
+                f'(${graph.ROOT_ENV} or above this package).', read_only=True)
+        declare('vessels', 'params/vessels.yaml', 'Vessel limits file (Table II).',
+                read_only=True)
+        declare('stale_after', 1, 'Use a followed state at most this many samples older than '
+                'the own state; older: safe command.', integer_range=(0, 1000))
+        declare('pair_timeout', 0.25, 'Wall seconds to wait for the followed state of a step '
+                'after the own state before falling back.', check=graph.positive,
+                float_range=(0.001, 60.0))
+        declare('goal', Parameter.Type.DOUBLE_ARRAY, 'Leader: goal [x, y] (m) overriding the '
+                "assignment's; unset: the assignment's goal (from /sim/goal).",
+                check=graph.point_or_empty)
+        params.check_all()
+        self.params = params
+        values = params.values
+        self.vessel_id = values['vessel_id'] or self._id_from_namespace()
+        try:
+            self.limits = kinematics.VesselLimits.from_yaml(
+                graph.resolve_path(values['vessels']))
+        except (OSError, ValueError) as error:
+            raise graph.ParameterError(f"invalid parameter 'vessels': {error}") from None
+        try:
+            self.controller = VesselController(
+                values['controller'], graph.resolve_path(values['models_dir']), self.limits)
+        except (OSError, KeyError, ValueError) as error:
+            raise graph.ParameterError(
+                f"invalid parameter 'models_dir' ({values['models_dir']!r}) for "
+                f"controller {values['controller']!r}: {error}") from None
+
+        self.finished = Future()
+        self.assignment = None
+        self.answered = -1
+        self.own = {}
+        self.followed = {}
+        self.follow_id = None
+        self.commands_sent = 0
+        self._degraded = None
+        self._controller_error = None
+        self._cmd_pub = None
+        self._own_sub = None
+        self._followed_sub = None
+        self._assignment_sub = None
+        self._join_requested = False
+        self._waiting_for = None
+        self._retry_timer = None
+        self._waited = 0
+        self._pair_timer = graph.steady_timer(self, values['pair_timeout'], self._on_pair_timeout)
+        self._pair_timer.cancel()
+        self._join_client = self.create_client(JoinFormation, graph.JOIN_SERVICE)
+        self._roster_sub = self.create_subscription(
+            FormationRoster, graph.ROSTER_TOPIC, self._on_roster, graph.LATCHED_QOS)
+        self._wait_timer = graph.steady_timer(self, 1.0, self._on_wait)
+        self.get_logger().info(
+            f'policy node: vessel_id={self.vessel_id or "(from the manager)"} controller='
+            f'{values["controller"]} waiting for {graph.ROSTER_TOPIC}')
+
+    def _id_from_namespace(self):
+        namespace = self.get_namespace().rstrip('/')
+        return namespace.rsplit('/', 1)[-1] if namespace else ''
+
+    def _on_parameters_changed(self, names):
+        if 'pair_timeout' in names:
+            self.destroy_timer(self._pair_timer)
+            self._pair_timer = graph.steady_timer(
+                self, self.params.values['pair_timeout'], self._on_pair_timeout)
+            self._pair_timer.cancel()
+
+    # --- joining ----------------------------------------------------------------------------
+    def _on_wait(self):
+        self._waited += 1
+        if self._roster_sub is not None and self._waited % 5 == 0:
+            what = (f'the {graph.JOIN_SERVICE} service' if self._join_requested
+                    else graph.ROSTER_TOPIC)
+            self.get_logger().info(
+                f'still waiting for {what} (is the formation manager running? nodes seen: '
+                f'{sorted(self.get_node_names())}, roster publishers: '
+                f'{self.count_publishers(graph.ROSTER_TOPIC)})')
+
+    def _on_roster(self, msg):
+        if self._roster_sub is None:
+            return
+        if self.vessel_id:
+            for assignment in msg.assignments:
+                if assignment.id == self.vessel_id:
+                    self._stop_waiting()
+                    self._take(assignment, 'from the roster')
+                    return
+        if not self._join_requested:
+            self._join_requested = True
+            self._request_join()
+
+    def _stop_waiting(self):
+        self.destroy_subscription(self._roster_sub)
+        self._roster_sub = None
+        self.destroy_timer(self._wait_timer)
+
+    def _request_join(self):
+        if not self._join_client.service_is_ready():
+            # The roster is latched, so the manager exists; its service may lag behind.
+            if self._retry_timer is None:
+                self._retry_timer = graph.steady_timer(self, 0.2, self._retry_join)
+            return
+        values = self.params.values
+        request = JoinFormation.Request(
+            id=self.vessel_id, follow=values['follow'], spawn=values['spawn'],
+            distance=values['distance'], angle=math.radians(values['angle_deg']))
+        request.role = (JoinFormation.Request.ROLE_LEADER if self.join_as_leader
+                        else _SIDES[values['side']])
+        self._stop_waiting()
+        self._join_client.call_async(request).add_done_callback(self._on_join_response)
+
+    def _retry_join(self):
+        if self._join_client.service_is_ready():
+            self.destroy_timer(self._retry_timer)
+            self._request_join()
+
+    def _on_join_response(self, future):
+        response = future.result()
+        if not response.accepted:
+            self.get_logger().error(f'join refused: {response.reason}')
+            self.finished.set_result(1)
+            return
+        self.vessel_id = response.assignment.id
+        self._take(response.assignment, 'joined')
+
+    def _take(self, assignment, how):
+        vid = self.vessel_id
+        self._cmd_pub = self.create_publisher(VesselCommand, graph.command_topic(vid),
+                                              graph.COMMAND_QOS)
+        self._own_sub = self.create_subscription(VesselState, graph.state_topic(vid),
+                                                 self._on_own_state, graph.STATE_QOS)
+        self._assignment_sub = self.create_subscription(
+            FormationAssignment, graph.assignment_topic(vid), self._on_assignment,
+            graph.LATCHED_QOS)
+        self._set_assignment(assignment)
+        self.get_logger().info(f'{vid}: {how}: {self._describe(assignment)}')
+
+    @staticmethod
+    def _describe(assignment):
+        role = graph.ROLE_NAMES.get(assignment.role, '?')
+        if role == LEADER:
+            return f'leader, goal ({assignment.goal.x:.1f}, {assignment.goal.y:.1f})'
+        return (f'{role} follower of {assignment.follow} at {assignment.distance:.2f} m, '
+                f'{math.degrees(assignment.angle):.2f} deg')
+
+    # --- assignment ---------------------------------------------------------------------------
+    def _on_assignment(self, msg):
+        if msg.id != self.vessel_id or msg == self.assignment:
+            return
+        self.get_logger().info(f'{self.vessel_id}: new assignment: {self._describe(msg)}')
+        self._set_assignment(msg)
+
+    def _set_assignment(self, msg):
+        role = graph.ROLE_NAMES.get(msg.role)
+        try:
+            self.controller.prepare(role)
+            self._controller_error = None
+        except (OSError, ValueError) as error:
+            self._controller_error = f'no usable actor for role {role}: {error}'
+            self.get_logger().error(self._controller_error)
+        follow = msg.follow if role != LEADER else None
+        if follow != self.follow_id:
+            if self._followed_sub is not None:
+                self.destroy_subscription(self._followed_sub)
+                self._followed_sub = None
+            self.followed = {}
+            self.follow_id = follow
+            if follow:
+                self._followed_sub = self.create_subscription(
+                    VesselState, graph.state_topic(follow), self._on_followed_state,
+                    graph.STATE_QOS)
+        self.assignment = msg
+        pending = [step for step in self.own if step > self.answered]
+        if pending:
+            self._answer(max(pending))
+
+    # --- samples -> commands ------------------------------------------------------------------
+    def _on_own_state(self, msg):
+        if msg.step <= self.answered:
+            return
+        self.own[msg.step] = (graph.state_array(msg), msg.header.stamp)
+        self._answer(msg.step)
+
+    def _on_followed_state(self, msg):
+        if msg.id != self.follow_id:
+            return
+        self.followed[msg.step] = graph.state_array(msg)
+        if msg.step in self.own and msg.step > self.answered:
+            self._answer(msg.step)
+
+    def _on_pair_timeout(self):
+        self._pair_timer.cancel()
+        pending = [step for step in self.own if step > self.answered]
+        if pending:
+            self._answer(max(pending), timed_out=True)
+
+    def _answer(self, step, timed_out=False):
+        assignment = self.assignment
+        if assignment is None or step <= self.answered:
+            return
+        own, stamp = self.own[step]
+        role = graph.ROLE_NAMES[assignment.role]
+        reason = None
+        followed = previous = goal = slot = None
+        if not np.isfinite(own).all():
+            reason = 'own state is not finite'
+        elif self._controller_error:
+            reason = self._controller_error
+        elif role == LEADER:
+            goal = self.params.values['goal']
+            goal = tuple(goal) if goal else (assignment.goal.x, assignment.goal.y)
+            if not all(map(math.isfinite, goal)):
+                # No goal yet: answer when the assignment brings one (lockstep waits).
+                return
+        else:
+            followed = self.followed.get(step)
+            if followed is None and not timed_out:
+                # Republished states must not restart the wait, or it would never end.
+                if self._waiting_for != step:
+                    self._waiting_for = step
+                    self._pair_timer.reset()
+                return
+            if followed is None:
+                older = [s for s in self.followed if s < step]
+                newest = max(older, default=None)
+                if newest is None or step - newest > self.params.values['stale_after']:
+                    reason = (f'state of {self.follow_id} is stale (newest: '
+                              f'{"none" if newest is None else f"step {newest}"})')
+                else:
+                    followed = self.followed[newest]
+                    previous = self.followed.get(newest - 1)
+            else:
+                previous = self.followed.get(step - 1)
+            if followed is not None and not np.isfinite(followed).all():
+                reason = f'state of {self.follow_id} is not finite'
+            slot = (assignment.distance, assignment.angle)
+        if reason is None:
+            try:
+                accel, turn_rate = self.controller.command(role, own, followed, previous, goal,
+                                                           slot)
+            except (ValueError, RuntimeError) as error:
+                reason = f'controller failed: {error}'
+        if reason is None and not (math.isfinite(accel) and math.isfinite(turn_rate)):
+            reason = 'controller gave a non-finite action'
+        if reason is not None:
+            accel, turn_rate = self.controller.safe_command(role, own)
+            if self._degraded is None:
+                self.get_logger().warning(
+                    f'{self.vessel_id} step {step}: {reason}: sending safe commands (hold '
+                    'heading, formation speed) until the inputs recover')
+        elif self._degraded is not None:
+            self.get_logger().info(f'{self.vessel_id} step {step}: inputs recovered')
+        self._degraded = reason
+        self._publish(step, stamp, accel, turn_rate, reason is not None)
+
+    def _publish(self, step, stamp, accel, turn_rate, safe):
+        msg = VesselCommand(id=self.vessel_id, step=step, acceleration=float(accel),
+                            turn_rate=float(turn_rate), safe_fallback=safe)
+        msg.header.stamp = stamp
+        msg.header.frame_id = 'map'
+        self._cmd_pub.publish(msg)
+        self.commands_sent += 1
+        self.answered = step
+        self._waiting_for = None
+        self._pair_timer.cancel()
+        for store in (self.own, self.followed):
+            for old in [s for s in store if s < step - 1]:
+                del store[old]

@@ -1,0 +1,92 @@
+"""The per-step policy logic and the run loop shared by the evaluator and the simulator node.
+
+:func:`vessel_command` is what one vessel's policy node computes at a sample: its
+observation from its own state and the followed vessel's (or the goal, for the leader),
+then the actor's physical action. :func:`run_formation` is the evaluator's loop; a ROS
+simulator reproduces it exactly by keeping the same order:
+
+1. at sample ``k`` every vessel's command is computed from the states of sample ``k``;
+2. all vessels are integrated together with eq. (1) (:func:`usv_formation.kinematics.step`),
+   giving sample ``k + 1``;
+3. the run ends at the first sample ``k + 1`` where the leader is within the goal
+   tolerance (:func:`usv_formation.metrics.goal_reached_step`), or after ``max_steps``.
+"""
+
+import numpy as np
+from usv_formation import kinematics, mdp
+from usv_formation.formation import LEADER, SIDE_OF_ROLE
+from usv_policy.actor import load_actors
+
+
+def vessel_command(actor, role, own_state, followed_state=None, goal=None, slot=None,
+                   limits=None, follower_layout='paper'):
+    """One vessel's ``(accel, turn_rate)`` for this sample.
+
+    Args:
+        actor: callable raw observation -> physical action (:class:`usv_policy.actor.Actor`).
+        role: ``'leader'``, ``'left'`` or ``'right'``.
+        own_state: ``(4,)`` ``[x, y, speed, heading]``.
+        followed_state: ``(4,)`` of the followed vessel (followers).
+        goal: ``(x, y)`` (leader).
+        slot: ``(distance, angle)`` in m and rad (followers).
+        limits: :class:`usv_formation.kinematics.VesselLimits` (followers: formation speed).
+        follower_layout: the follower observation layout the actor was trained on.
+
+    Returns:
+        ``(accel, turn_rate)`` as floats; the leader's acceleration is 0.
+    """
+    if role == LEADER:
+        observation = mdp.leader_observation(np.asarray(own_state), goal[0], goal[1])
+        return 0.0, float(actor(observation)[0])
+    distance, angle = slot
+    observation = mdp.follower_observation(
+        np.asarray(own_state), np.asarray(followed_state), SIDE_OF_ROLE[role], distance,
+        angle, limits.formation_speed, follower_layout)
+    accel, turn_rate = actor(observation)
+    return float(accel), float(turn_rate)
+
+
+class DdpgController:
+    """Every vessel of ``formation`` runs its role's actor (Section 4.4 copying rule).
+
+    Same interface as :class:`usv_formation.classical.ClassicalController`.
+    """
+
+    def __init__(self, formation, limits, models_dir, follower_layout):
+        self.formation = formation
+        self.limits = limits
+        self.follower_layout = follower_layout
+        self.actors = load_actors(models_dir, follower_layout, limits)
+        self._followed = [None if v.role == LEADER else formation.index(v.follow)
+                          for v in formation.vessels]
+
+    def act(self, state, goal, previous=None):
+        """``(accel, turn_rate)``, each ``(N,)``, from the states ``(N, 4)`` of this sample.
+
+        ``previous`` is accepted for interface parity and unused: a DDPG vessel sees only
+        the current states.
+        """
+        count = len(self.formation.vessels)
+        accel, turn_rate = np.zeros(count), np.zeros(count)
+        for i, vessel in enumerate(self.formation.vessels):
+            followed = None if self._followed[i] is None else state[self._followed[i]]
+            accel[i], turn_rate[i] = vessel_command(
+                self.actors[vessel.role], vessel.role, state[i], followed, goal,
+                (vessel.distance, vessel.angle), self.limits, self.follower_layout)
+        return accel, turn_rate
+
+
+def run_formation(formation, goal, controller, limits, max_steps, goal_tolerance=5.0):
+    """Run one formation to ``goal``; return the states ``(S + 1, N, 4)``, start first."""
+    bounds = kinematics.action_bounds([v.role == LEADER for v in formation.vessels], limits)
+    goal = np.asarray(goal, dtype=float)
+    states = [formation.initial_state()]
+    previous = None
+    for _ in range(max_steps):
+        accel, turn_rate = controller.act(states[-1], goal, previous)
+        previous = states[-1]
+        states.append(kinematics.step(states[-1], accel, turn_rate, bounds,
+                                      limits.sample_time))
+        if mdp.goal_distance(states[-1][0], goal[0], goal[1]) <= goal_tolerance:
+            break
+    return np.array(states)

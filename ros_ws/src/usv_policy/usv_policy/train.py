@@ -1,0 +1,704 @@
+"""Distributed DDPG for a USV formation: Section 3.2 and Algorithm 1 of the paper.
+
+One actor-critic per role (leader, left follower, right follower), each learning from its
+own observation and reward while all vessels act together in the training formation
+(Table II triangle) with a new random goal per episode. Reads top to bottom like CleanRL's
+``ddpg_continuous_action.py``::
+
+    ros2 run usv_policy train                       # params/training.yaml
+    ros2 run usv_policy train --seed 3 --set total_steps=2000 --run-name quick
+    ros2 run usv_policy train --resume checkpoints/<run>/latest.pt
+
+The three roles are trained as one *ensemble*: their parameters are stacked along a
+leading "role" axis and every layer is a batched matrix product, so one fused update trains
+all three with a third of the Python and kernel-launch overhead. Roles never share
+parameters or gradients (the losses are summed over independent parameter sets, and Adam
+is element-wise), so this is exactly three independent DDPG learners. The leader's
+one-entry observation is zero-padded to the follower size and its action has a single
+entry (the turn rate); the padded action entry is masked to zero everywhere.
+
+Departures from the paper are named fields of :class:`TrainConfig`; their defaults are the
+paper's values, and ``params/training.yaml`` states (and comments) the values we ship.
+"""
+
+import argparse
+import dataclasses
+from dataclasses import dataclass, field
+import json
+import math
+import os
+import random
+import subprocess
+import sys
+import time
+import warnings
+
+import numpy as np
+import torch
+from torch import nn
+from usv_formation import formation as formation_lib, kinematics, mdp
+from usv_formation.angles import wrap_angle
+from usv_formation.batch_env import BatchFormationEnv, EpisodeConfig
+import yaml
+
+ROLES = ('leader', 'left', 'right')
+LEADER, LEFT, RIGHT = 0, 1, 2
+ACTIONS = {
+    'leader': (('turn_rate', 'rad/s'),),
+    'left': (('acceleration', 'm/s^2'), ('turn_rate', 'rad/s')),
+    'right': (('acceleration', 'm/s^2'), ('turn_rate', 'rad/s')),
+}
+METADATA_VERSION = 1
+
+
+@dataclass
+class TrainConfig:
+    """Every training parameter; defaults are the paper's, ``params/training.yaml`` ours.
+
+    Paper (Tables I and II, Section 3.2):
+        actor_lr, critic_lr, tau, gamma, buffer_size, batch_size, hidden: Table I.
+        ou_mu, ou_theta, ou_sigma: eq. (25), in the normalised action space [-1, 1].
+        max_steps, goal_tolerance, area: Table II and Section 4.1.
+        formation, vessels: the training triangle and the vessel limits.
+
+    Departures (named, each argued in ``models/TRAINING.md``):
+        num_envs: parallel formations stepped together (paper: 1).
+        updates_per_step: gradient updates per batched env step (paper: 1).
+        follower_layout: observation layout of the followers (paper: ``'paper'``).
+        obs_scale: fixed multiplier of every observation entry, baked into the export
+            (paper: 1); the same for every entry so the layout's units are kept.
+        reward_scale: multiplier of every reward before it is learned from (paper: 1).
+        heading_weight: a follower's reward of eq. (24) minus ``heading_weight`` times
+            ``|wrap(phi_n - phi_m)|`` (paper: 0). Heading alignment is what a rigid
+            formation has in steady state; penalising overshoot keeps chains of followers
+            from amplifying each other's heading swings.
+        noise_final: OU sigma decays linearly to ``noise_final * ou_sigma`` (paper: 1).
+        lr_final: both learning rates decay linearly to ``lr_final`` times their
+            initial value (paper: 1, constant).
+        start_jitter_m, start_heading_jitter_deg, start_speed_jitter: a fraction
+            ``start_jitter_fraction`` of the episodes starts with each follower moved
+            uniformly within this radius / heading / speed of its Table II start
+            (paper: 0, always the Table II start).
+        learning_starts: transitions per role collected before the first update.
+        hidden_matmul: ``'bfloat16'`` runs the 400 x 300 products in bfloat16 (AMX on
+            this CPU), parameters and the other layers stay float32 (paper: float32).
+
+    Bookkeeping:
+        seed, total_steps (batched env steps), run_name, checkpoint_dir,
+        checkpoint_every (env steps), log_every_s (seconds), threads (torch threads),
+        export_dir (where ``<role>.pt`` and ``<role>.json`` are written at the end).
+    """
+
+    seed: int = 1
+    formation: str = 'params/formations/training.yaml'
+    vessels: str = 'params/vessels.yaml'
+    total_steps: int = 20000
+    actor_lr: float = 1e-4
+    critic_lr: float = 1e-3
+    tau: float = 0.001
+    gamma: float = 0.99
+    buffer_size: int = 100000
+    batch_size: int = 128
+    hidden: list = field(default_factory=lambda: [400, 300])
+    ou_mu: float = 0.0
+    ou_theta: float = 0.15
+    ou_sigma: float = 0.2
+    max_steps: int = 200
+    goal_tolerance: float = 5.0
+    area: list = field(default_factory=lambda: [0.0, 0.0, 500.0, 500.0])
+    num_envs: int = 1
+    updates_per_step: int = 1
+    follower_layout: str = 'paper'
+    obs_scale: float = 1.0
+    reward_scale: float = 1.0
+    heading_weight: float = 0.0
+    noise_final: float = 1.0
+    lr_final: float = 1.0
+    start_jitter_fraction: float = 0.0
+    start_jitter_m: float = 0.0
+    start_heading_jitter_deg: float = 0.0
+    start_speed_jitter: float = 0.0
+    learning_starts: int = 1000
+    hidden_matmul: str = 'float32'
+    run_name: str = ''
+    checkpoint_dir: str = 'checkpoints'
+    checkpoint_every: int = 5000
+    log_every_s: float = 10.0
+    threads: int = 2
+    export_dir: str = 'models'
+
+    @classmethod
+    def from_yaml(cls, path, overrides=()):
+        """Load ``path`` and apply ``key=value`` overrides (values parsed as YAML)."""
+        values = {}
+        if path:
+            with open(path, encoding='utf-8') as stream:
+                values = yaml.safe_load(stream) or {}
+        for item in overrides:
+            key, sep, text = item.partition('=')
+            if not sep:
+                raise ValueError(f'--set expects key=value, got {item!r}')
+            values[key.strip()] = yaml.safe_load(text)
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f'{path}: unknown training option(s) {unknown}')
+        config = cls(**values)
+        for f in dataclasses.fields(cls):
+            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+            value = getattr(config, f.name)
+            if type(default) is float and isinstance(value, int):
+                setattr(config, f.name, float(value))
+            elif type(value) is not type(default):
+                raise ValueError(f'training option {f.name} must be {type(default).__name__},'
+                                 f' got {value!r}')
+        return config
+
+
+class EnsembleLinear(nn.Module):
+    """``members`` independent linear layers applied as one batched matrix product."""
+
+    def __init__(self, members, in_features, out_features, init_scale=None, dtype=None):
+        super().__init__()
+        self.dtype = dtype
+        bound = init_scale if init_scale is not None else 1.0 / math.sqrt(in_features)
+        self.weight = nn.Parameter(torch.empty(members, in_features, out_features)
+                                   .uniform_(-bound, bound))
+        self.bias = nn.Parameter(torch.empty(members, 1, out_features).uniform_(-bound, bound))
+
+    def forward(self, x):
+        """Map ``(members, batch, in)`` to ``(members, batch, out)``."""
+        if self.dtype is None:
+            return torch.baddbmm(self.bias, x, self.weight)
+        return torch.bmm(x.to(self.dtype), self.weight.to(self.dtype)).float() + self.bias
+
+
+def mlp(members, sizes, hidden_dtype=None, final_init=3e-3):
+    """Ensemble MLP with ReLU hidden layers; the last layer starts near zero (DDPG paper).
+
+    ``hidden_dtype`` (e.g. ``torch.bfloat16``) is the matrix-product precision of the
+    hidden-to-hidden layers only; the input and output layers and all parameters stay
+    float32, so Q values and actions keep full precision.
+    """
+    layers = []
+    for i, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:])):
+        last = i == len(sizes) - 2
+        inner = 0 < i < len(sizes) - 2
+        layers.append(EnsembleLinear(members, n_in, n_out, final_init if last else None,
+                                     hidden_dtype if inner else None))
+        if not last:
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+
+class Actor(nn.Module):
+    """Ensemble actor: scaled observation -> normalised action in [-1, 1]."""
+
+    def __init__(self, obs_size, hidden, action_mask, hidden_dtype=None):
+        super().__init__()
+        self.net = mlp(len(ROLES), [obs_size, *hidden, 2], hidden_dtype)
+        self.register_buffer('mask', action_mask)
+
+    def forward(self, obs):
+        """``obs`` ``(roles, batch, obs_size)`` -> ``(roles, batch, 2)``, masked."""
+        return torch.tanh(self.net(obs)) * self.mask
+
+
+class Critic(nn.Module):
+    """Ensemble critic: Q(scaled observation, normalised action)."""
+
+    def __init__(self, obs_size, hidden, hidden_dtype=None):
+        super().__init__()
+        self.net = mlp(len(ROLES), [obs_size + 2, *hidden, 1], hidden_dtype)
+
+    def forward(self, obs, action):
+        """``(roles, batch, obs_size)``, ``(roles, batch, 2)`` -> ``(roles, batch, 1)``."""
+        return self.net(torch.cat([obs, action], dim=-1))
+
+
+class ReplayBuffer:
+    """One ring buffer per role of ``capacity`` transitions (Table I: 100000)."""
+
+    def __init__(self, capacity, obs_size):
+        self.capacity = capacity
+        roles = len(ROLES)
+        self.obs = torch.zeros(roles, capacity, obs_size)
+        self.next_obs = torch.zeros(roles, capacity, obs_size)
+        self.action = torch.zeros(roles, capacity, 2)
+        self.reward = torch.zeros(roles, capacity, 1)
+        self.done = torch.zeros(roles, capacity, 1)
+        self.position = np.zeros(roles, dtype=np.int64)
+        self.size = np.zeros(roles, dtype=np.int64)
+
+    def add(self, role, obs, action, reward, next_obs, terminated):
+        """Store a batch of one role's transitions (arrays with a leading batch axis)."""
+        count = len(obs)
+        index = torch.from_numpy((self.position[role] + np.arange(count)) % self.capacity)
+        self.obs[role, index] = torch.as_tensor(obs, dtype=torch.float32)
+        self.action[role, index] = torch.as_tensor(action, dtype=torch.float32)
+        self.reward[role, index, 0] = torch.as_tensor(reward, dtype=torch.float32)
+        self.next_obs[role, index] = torch.as_tensor(next_obs, dtype=torch.float32)
+        self.done[role, index, 0] = torch.as_tensor(terminated, dtype=torch.float32)
+        self.position[role] = (self.position[role] + count) % self.capacity
+        self.size[role] = min(self.size[role] + count, self.capacity)
+
+    def sample(self, batch_size, generator):
+        """Uniform minibatch per role, tensors ``(roles, batch, ...)``."""
+        sizes = torch.as_tensor(self.size, dtype=torch.float32)[:, None]
+        index = (torch.rand(len(ROLES), batch_size, generator=generator) * sizes).long()
+        role = torch.arange(len(ROLES))[:, None]
+        return (self.obs[role, index], self.action[role, index], self.reward[role, index],
+                self.next_obs[role, index], self.done[role, index])
+
+    def state_dict(self):
+        """Everything needed to resume."""
+        return {k: getattr(self, k) for k in
+                ('obs', 'next_obs', 'action', 'reward', 'done', 'position', 'size')}
+
+    def load_state_dict(self, state):
+        """Restore :meth:`state_dict`."""
+        for key, value in state.items():
+            setattr(self, key, value)
+
+
+class OrnsteinUhlenbeck:
+    """Eq. (25): ``N_{t+1} = N_t + theta (mu - N_t) + sigma N(0, 1)``, N_1 = 0.
+
+    One independent process per entry of ``shape``; :meth:`reset` zeroes the processes of
+    the episodes that ended (Algorithm 1 starts a new process every episode).
+    """
+
+    def __init__(self, shape, mu, theta, sigma, rng):
+        self.mu, self.theta, self.sigma = mu, theta, sigma
+        self.rng = rng
+        self.value = np.zeros(shape)
+
+    def __call__(self, sigma_scale=1.0):
+        """Advance one step and return the new value (``sigma`` scaled by ``sigma_scale``)."""
+        self.value = (self.value + self.theta * (self.mu - self.value)
+                      + self.sigma * sigma_scale * self.rng.standard_normal(self.value.shape))
+        return self.value
+
+    def reset(self, mask):
+        """Zero the processes selected by the boolean ``mask`` over the leading axis."""
+        self.value[mask] = 0.0
+
+
+def seed_everything(seed):
+    """Seed python, numpy and torch; return the numpy generator of this run."""
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+    return np.random.default_rng(seed)
+
+
+def git_commit():
+    """``git rev-parse HEAD`` or ``'uncommitted'`` (no repository or no commit yet)."""
+    try:
+        out = subprocess.run(['git', 'rev-parse', 'HEAD'], capture_output=True, text=True,
+                             check=True, timeout=10)
+        return out.stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return 'uncommitted'
+
+
+class TrainingFormation:
+    """The batched env of the core plus the role bookkeeping and start randomisation.
+
+    Wraps :class:`usv_formation.batch_env.BatchFormationEnv` (whose auto-reset puts every
+    ended copy back at the formation's start) and, for a fraction of the new episodes,
+    moves the followers' start states (option ``start_jitter_*``). Only the env's public
+    ``state`` and ``observe()`` are used, so the MDP is the core's own.
+    """
+
+    def __init__(self, config, formation, limits, rng):
+        self.config = config
+        self.rng = rng
+        self.env = BatchFormationEnv(
+            formation, limits, config.num_envs,
+            EpisodeConfig(max_steps=config.max_steps, goal_tolerance=config.goal_tolerance,
+                          area=tuple(config.area), follower_layout=config.follower_layout),
+            seed=int(rng.integers(2**31)))
+        topology = formation.topology()
+        self.followers = topology.follower_index
+        side = topology.side[self.followers]
+        self.follower_role = np.where(side > 0, LEFT, RIGHT)
+        self.bounds = kinematics.action_bounds(topology.is_leader, limits)
+        self.num_vessels = len(formation.vessels)
+
+    def _jitter(self, mask):
+        """Move the followers' start of the copies in ``mask`` (option ``start_jitter_*``)."""
+        config = self.config
+        chosen = mask & (self.rng.random(len(mask)) < config.start_jitter_fraction)
+        count = int(chosen.sum())
+        if not count or config.start_jitter_m <= 0.0:
+            return
+        shape = (count, len(self.followers))
+        radius = config.start_jitter_m * np.sqrt(self.rng.random(shape))
+        direction = self.rng.uniform(-np.pi, np.pi, shape)
+        state = self.env.state[chosen][:, self.followers]
+        state[..., kinematics.X] += radius * np.cos(direction)
+        state[..., kinematics.Y] += radius * np.sin(direction)
+        state[..., kinematics.HEADING] += np.radians(config.start_heading_jitter_deg) \
+            * self.rng.uniform(-1.0, 1.0, shape)
+        state[..., kinematics.SPEED] += config.start_speed_jitter * self.rng.uniform(-1, 1, shape)
+        state[..., kinematics.SPEED] = np.clip(state[..., kinematics.SPEED],
+                                               self.bounds.speed_min[self.followers],
+                                               self.bounds.speed_max[self.followers])
+        rows = np.flatnonzero(chosen)
+        self.env.state[rows[:, None], self.followers[None, :]] = state
+
+    def reset(self):
+        """Reset every copy; return the observation."""
+        self.env.reset()
+        self._jitter(np.ones(self.config.num_envs, dtype=bool))
+        return self.env.observe()
+
+    def step(self, accel, turn_rate):
+        """Step, then re-randomise the starts of the copies that were reset."""
+        transition = self.env.step(accel, turn_rate)
+        done = transition.terminated | transition.truncated
+        if done.any() and self.config.start_jitter_fraction > 0.0:
+            self._jitter(done)
+            transition.observation = self.env.observe()
+        return transition
+
+
+def role_inputs(observation, obs_size, follower_role):
+    """Per-role observation batches ``[(B_r, obs_size)] * 3`` (leader zero-padded)."""
+    leader = np.zeros((len(observation.leader), obs_size))
+    leader[:, :observation.leader.shape[1]] = observation.leader
+    out = [leader]
+    for role in (LEFT, RIGHT):
+        out.append(observation.followers[:, follower_role == role].reshape(-1, obs_size))
+    return out
+
+
+def relative_heading(followers, layout):
+    """``wrap(phi_n - phi_m)`` (rad) of every follower, read from its observation."""
+    fields = list(layout.fields)
+    if 'relative_heading_rad' in fields:
+        return followers[..., fields.index('relative_heading_rad')]
+    return wrap_angle(followers[..., fields.index('heading_rad')]
+                      - followers[..., fields.index('followed_heading_rad')])
+
+
+def export_actors(actor, config, obs_scale, layouts, limits, out_dir, extra=None):
+    """Write ``<role>.pt`` (TorchScript) and ``<role>.json`` for every role.
+
+    Each scripted module maps a raw observation of the role's layout, shape ``(D,)`` or
+    ``(B, D)``, to the physical action (``[turn_rate]`` for the leader, ``[accel,
+    turn_rate]`` for followers), with the input scaling and the action bounds baked in.
+    """
+    from usv_policy.actor import ExportedActor
+
+    os.makedirs(out_dir, exist_ok=True)
+    bounds = action_scale(limits)
+    commit = git_commit()
+    paths = {}
+    for r, role in enumerate(ROLES):
+        layout = layouts[r]
+        keep = [1] if r == LEADER else [0, 1]
+        layers = [m for m in actor.net if isinstance(m, EnsembleLinear)]
+        weights = [layer.weight[r].detach().clone() for layer in layers]
+        biases = [layer.bias[r, 0].detach().clone() for layer in layers]
+        weights[0] = weights[0][:layout.size]
+        weights[-1] = weights[-1][:, keep]
+        biases[-1] = biases[-1][keep]
+        module = ExportedActor(weights, biases, obs_scale[r, :layout.size].clone(),
+                               bounds[r, keep].clone())
+        with warnings.catch_warnings():
+            # TorchScript is deprecated in torch 2.13 but is the format the nodes load.
+            warnings.simplefilter('ignore', DeprecationWarning)
+            scripted = torch.jit.script(module)
+        path = os.path.join(out_dir, f'{role}.pt')
+        scripted.save(path)
+        meta = {
+            'metadata_version': METADATA_VERSION,
+            'role': role,
+            'observation_layout': layout.as_dict() | {'size': layout.size},
+            'actions': [{'name': n, 'unit': u, 'min': -float(b), 'max': float(b)}
+                        for (n, u), b in zip(ACTIONS[role], bounds[r, keep].tolist())],
+            'vessel_limits': dataclasses.asdict(limits),
+            'training_config': dataclasses.asdict(config),
+            'seed': config.seed,
+            'git_commit': commit,
+            'torch_version': torch.__version__,
+        }
+        meta.update(extra or {})
+        with open(os.path.join(out_dir, f'{role}.json'), 'w', encoding='utf-8') as stream:
+            json.dump(meta, stream, indent=2)
+            stream.write('\n')
+        paths[role] = path
+    return paths
+
+
+def action_scale(limits):
+    """Physical bound of each normalised action entry, ``(roles, 2)`` = [accel, turn]."""
+    return torch.tensor([
+        [0.0, limits.leader_turn_rate_max],
+        [limits.follower_accel_max, limits.follower_turn_rate_max],
+        [limits.follower_accel_max, limits.follower_turn_rate_max],
+    ], dtype=torch.float32)
+
+
+def parse_args(argv=None):
+    """Command line: ``--config``, ``--set key=value`` (repeatable), per-field flags."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--config', default='params/training.yaml',
+                        help='YAML with TrainConfig fields (default %(default)s)')
+    parser.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
+                        help='override one field (YAML value), repeatable')
+    parser.add_argument('--resume', help='checkpoint to resume from (its config is used)')
+    parser.add_argument('--export-only', metavar='CHECKPOINT',
+                        help='export the actors of CHECKPOINT to --export-dir and stop')
+    for f in dataclasses.fields(TrainConfig):
+        if f.type in (int, float, str):
+            parser.add_argument('--' + f.name.replace('_', '-'), dest=f.name, default=None,
+                                help=f'override {f.name}')
+    args = parser.parse_args(argv)
+    overrides = list(args.set)
+    for f in dataclasses.fields(TrainConfig):
+        if getattr(args, f.name, None) is not None:
+            overrides.append(f'{f.name}={getattr(args, f.name)}')
+    return args, overrides
+
+
+def main(argv=None):
+    """Console entry point (``ros2 run usv_policy train``); returns the exit code 0."""
+    run(argv)
+    return 0
+
+
+def run(argv=None):
+    """Train the three roles, checkpoint, export; return ``{role: path of <role>.pt}``."""
+    args, overrides = parse_args(argv)
+    checkpoint = None
+    if args.resume or args.export_only:
+        checkpoint = torch.load(args.resume or args.export_only, weights_only=False)
+        config = TrainConfig(**checkpoint['config'])
+        for item in overrides:
+            key, _, text = item.partition('=')
+            if key == 'export_dir':
+                config.export_dir = yaml.safe_load(text)
+    else:
+        config = TrainConfig.from_yaml(args.config, overrides)
+    if not config.run_name:
+        config.run_name = f'seed{config.seed}-{time.strftime("%Y%m%d-%H%M%S")}'
+    torch.set_num_threads(config.threads)
+    rng = seed_everything(config.seed)
+    generator = torch.Generator().manual_seed(config.seed)
+
+    # Environment: K copies of the training formation, leader first.
+    limits = kinematics.VesselLimits.from_yaml(config.vessels)
+    formation = formation_lib.load_formation(config.formation)
+    envs = TrainingFormation(config, formation, limits, rng)
+    follower_layout = mdp.follower_layout(config.follower_layout)
+    layouts = (mdp.LEADER_LAYOUT, follower_layout, follower_layout)
+    obs_size = max(layout.size for layout in layouts)
+    obs_scale = torch.full((len(ROLES), obs_size), config.obs_scale)
+    obs_scale[LEADER, mdp.LEADER_LAYOUT.size:] = 0.0
+    scale = action_scale(limits)
+    mask = (scale > 0).float()[:, None, :]
+
+    # Agents: one actor-critic (and target pair) per role, stacked along the role axis.
+    hidden_dtype = {'float32': None, 'bfloat16': torch.bfloat16}[config.hidden_matmul]
+    actor = Actor(obs_size, config.hidden, mask, hidden_dtype)
+    critic = Critic(obs_size, config.hidden, hidden_dtype)
+    actor_target = Actor(obs_size, config.hidden, mask, hidden_dtype)
+    critic_target = Critic(obs_size, config.hidden, hidden_dtype)
+    actor_target.load_state_dict(actor.state_dict())
+    critic_target.load_state_dict(critic.state_dict())
+    actor_optimizer = torch.optim.Adam(actor.parameters(), lr=config.actor_lr, fused=True)
+    critic_optimizer = torch.optim.Adam(critic.parameters(), lr=config.critic_lr, fused=True)
+    online = list(actor.parameters()) + list(critic.parameters())
+    target = list(actor_target.parameters()) + list(critic_target.parameters())
+    buffer = ReplayBuffer(config.buffer_size, obs_size)
+    num_vessels = envs.num_vessels
+    noise = OrnsteinUhlenbeck((config.num_envs, num_vessels, 2), config.ou_mu,
+                              config.ou_theta, config.ou_sigma, rng)
+
+    start_step, episodes, elapsed_before = 0, [], 0.0
+    if checkpoint is not None:
+        for module, key in ((actor, 'actor'), (critic, 'critic'), (actor_target, 'actor_target'),
+                            (critic_target, 'critic_target'), (actor_optimizer, 'actor_opt'),
+                            (critic_optimizer, 'critic_opt'), (buffer, 'buffer')):
+            module.load_state_dict(checkpoint[key])
+        if args.export_only:
+            paths = export_actors(actor, config, obs_scale, layouts, limits, config.export_dir,
+                                  {'exported_from_step': checkpoint['step']})
+            print(f'exported {", ".join(paths.values())}', flush=True)
+            return paths
+        start_step, episodes = checkpoint['step'], checkpoint['episodes']
+        elapsed_before = checkpoint['elapsed']
+        rng.bit_generator.state = checkpoint['numpy_rng']
+        generator.set_state(checkpoint['torch_rng'])
+        torch.set_rng_state(checkpoint['torch_global_rng'])
+        # In-flight episodes are not stored; the resumed run starts fresh episodes.
+        envs.env.reset(seed=int(rng.integers(2**31)))
+        print(f'resumed {args.resume} at step {start_step}', flush=True)
+
+    run_dir = os.path.join(config.checkpoint_dir, config.run_name)
+    os.makedirs(run_dir, exist_ok=True)
+    print(f'run {config.run_name}: {config.num_envs} envs x {config.total_steps} steps, '
+          f'{config.updates_per_step} updates/step, layout {config.follower_layout}',
+          flush=True)
+
+    def save_checkpoint(step, elapsed):
+        state = {
+            'config': dataclasses.asdict(config), 'step': step, 'episodes': episodes,
+            'elapsed': elapsed, 'actor': actor.state_dict(), 'critic': critic.state_dict(),
+            'actor_target': actor_target.state_dict(),
+            'critic_target': critic_target.state_dict(),
+            'actor_opt': actor_optimizer.state_dict(),
+            'critic_opt': critic_optimizer.state_dict(), 'buffer': buffer.state_dict(),
+            'numpy_rng': rng.bit_generator.state, 'torch_rng': generator.get_state(),
+            'torch_global_rng': torch.get_rng_state(),
+        }
+        tmp = os.path.join(run_dir, 'latest.pt.tmp')
+        torch.save(state, tmp)
+        os.replace(tmp, os.path.join(run_dir, 'latest.pt'))
+
+    # Per-copy episode accumulators for the Fig. 10 statistics.
+    num_followers = len(envs.followers)
+    ret_leader = np.zeros(config.num_envs)
+    ret_follower = np.zeros((config.num_envs, num_followers))
+    err_distance = np.zeros((config.num_envs, num_followers))
+    err_angle = np.zeros((config.num_envs, num_followers))
+
+    observation = envs.reset() if checkpoint is None else envs.env.observe()
+    follower_role = envs.follower_role
+    start_time = time.monotonic()
+    last_log = start_time
+    updates = 0
+    for step in range(start_step, config.total_steps):
+        progress = step / config.total_steps
+        sigma_scale = 1.0 + (config.noise_final - 1.0) * progress
+        lr_scale = 1.0 + (config.lr_final - 1.0) * progress
+        for group, base in ((actor_optimizer, config.actor_lr),
+                            (critic_optimizer, config.critic_lr)):
+            for param_group in group.param_groups:
+                param_group['lr'] = base * lr_scale
+
+        # Act: each vessel from its own observation, plus OU exploration noise.
+        inputs = role_inputs(observation, obs_size, follower_role)
+        with torch.no_grad():
+            actions = [
+                (torch.tanh(actor_forward_role(actor, r, torch.as_tensor(x, dtype=torch.float32)
+                                               * obs_scale[r])) * mask[r]).numpy()
+                for r, x in enumerate(inputs)]
+        normalised = np.empty((config.num_envs, num_vessels, 2))
+        normalised[:, 0] = actions[LEADER]
+        for role in (LEFT, RIGHT):
+            columns = envs.followers[follower_role == role]
+            normalised[:, columns] = actions[role].reshape(config.num_envs, len(columns), 2)
+        normalised = np.clip(normalised + noise(sigma_scale), -1.0, 1.0)
+        normalised[:, 0, 0] = 0.0
+        vessel_scale = np.concatenate([scale[LEADER].numpy()[None],
+                                       scale[follower_role].numpy()])
+        physical = normalised * vessel_scale
+        transition = envs.step(physical[..., 0], physical[..., 1])
+
+        # Store: bootstrap from final_observation; only a reached goal stops the return.
+        final_inputs = role_inputs(transition.final_observation, obs_size, follower_role)
+        terminated = transition.terminated
+        buffer.add(LEADER, inputs[LEADER], normalised[:, 0], transition.leader_reward
+                   * config.reward_scale, final_inputs[LEADER], terminated)
+        follower_reward = transition.follower_reward
+        if config.heading_weight:
+            follower_reward = follower_reward - config.heading_weight * np.abs(
+                relative_heading(transition.final_observation.followers, follower_layout))
+        for role in (LEFT, RIGHT):
+            chosen = follower_role == role
+            columns = envs.followers[chosen]
+            buffer.add(role, inputs[role], normalised[:, columns].reshape(-1, 2),
+                       follower_reward[:, chosen].reshape(-1) * config.reward_scale,
+                       final_inputs[role], np.repeat(terminated, len(columns)))
+        observation = transition.observation
+
+        # Episode statistics (Fig. 10).
+        ret_leader += transition.leader_reward
+        ret_follower += transition.follower_reward
+        err_distance += np.abs(transition.distance_error)
+        err_angle += np.abs(transition.angle_error)
+        done = transition.terminated | transition.truncated
+        if done.any():
+            for k in np.flatnonzero(done):
+                n = transition.episode_steps[k]
+                episodes.append([float(n), float(terminated[k]), ret_leader[k],
+                                 *ret_follower[k], *(err_distance[k] / n),
+                                 *np.degrees(err_angle[k] / n)])
+            ret_leader[done] = 0.0
+            ret_follower[done] = 0.0
+            err_distance[done] = 0.0
+            err_angle[done] = 0.0
+            noise.reset(done)
+
+        # Learn: one fused DDPG update of all three roles per iteration.
+        if buffer.size.min() >= max(config.learning_starts, config.batch_size):
+            for _ in range(config.updates_per_step):
+                obs, act, rew, next_obs, term = buffer.sample(config.batch_size, generator)
+                obs = obs * obs_scale[:, None]
+                next_obs = next_obs * obs_scale[:, None]
+                with torch.no_grad():
+                    next_q = critic_target(next_obs, actor_target(next_obs))
+                    q_target = rew + config.gamma * (1.0 - term) * next_q
+                critic_loss = (critic(obs, act) - q_target).pow(2).mean(dim=(1, 2)).sum()
+                critic_optimizer.zero_grad(set_to_none=True)
+                critic_loss.backward()
+                critic_optimizer.step()
+                actor_loss = -critic(obs, actor(obs)).mean(dim=(1, 2)).sum()
+                actor_optimizer.zero_grad(set_to_none=True)
+                actor_loss.backward()
+                actor_optimizer.step()
+                with torch.no_grad():
+                    torch._foreach_lerp_(target, online, config.tau)
+                updates += 1
+
+        now = time.monotonic()
+        if now - last_log >= config.log_every_s or step == config.total_steps - 1:
+            last_log = now
+            print_progress(step + 1, config, episodes, now - start_time + elapsed_before,
+                           (now - start_time) / max(step + 1 - start_step, 1), updates,
+                           num_followers)
+        if (step + 1) % config.checkpoint_every == 0:
+            save_checkpoint(step + 1, now - start_time + elapsed_before)
+
+    wall = time.monotonic() - start_time + elapsed_before
+    save_checkpoint(config.total_steps, wall)
+    np.save(os.path.join(run_dir, 'episodes.npy'), np.array(episodes))
+    extra = {'training_wall_time_s': round(wall, 1), 'episodes': len(episodes)}
+    paths = export_actors(actor, config, obs_scale, layouts, limits,
+                          config.export_dir, extra)
+    print(f'done in {wall:.0f} s; exported {", ".join(paths.values())}', flush=True)
+    return paths
+
+
+def actor_forward_role(actor, role, x):
+    """Run only member ``role`` of the ensemble actor on ``x`` ``(batch, obs_size)``."""
+    for module in actor.net:
+        if isinstance(module, EnsembleLinear):
+            x = torch.addmm(module.bias[role], x, module.weight[role])
+        else:
+            x = module(x)
+    return x
+
+
+def print_progress(step, config, episodes, elapsed, per_step, updates, num_followers):
+    """One progress line: episodes, returns, errors, elapsed and remaining time."""
+    remaining = per_step * (config.total_steps - step)
+    line = (f'step {step}/{config.total_steps} upd {updates} ep {len(episodes)} '
+            f'elapsed {elapsed:.0f}s eta {remaining:.0f}s')
+    if episodes:
+        recent = np.array(episodes[-max(config.num_envs, 20):])
+        f = num_followers
+        line += (f' | len {recent[:, 0].mean():.0f} reach {recent[:, 1].mean():.2f}'
+                 f' R0 {recent[:, 2].mean():.1f}'
+                 f' Rf {recent[:, 3:3 + f].mean():.1f}'
+                 f' derr {recent[:, 3 + f:3 + 2 * f].mean():.2f}m'
+                 f' aerr {recent[:, 3 + 2 * f:3 + 3 * f].mean():.2f}deg')
+    print(line, flush=True)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

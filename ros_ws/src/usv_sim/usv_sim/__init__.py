@@ -1,0 +1,1 @@
+"""Simulator and formation manager nodes of the USV formation graph."""

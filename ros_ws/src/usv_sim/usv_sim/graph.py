@@ -1,0 +1,321 @@
+"""What every node of the USV formation graph shares: names, QoS, conversions, parameters.
+
+Topic names (see docs/node_graph.md): ``/<id>/state``, ``/<id>/cmd``, ``/<id>/assignment``,
+``/formation/roster``, ``/formation/status``, ``/formation/alerts``, ``/sim/goal``,
+``/sim/status`` and ``/clock``; services ``/formation/{join,leave,set_slot,set_formation}``
+and ``/sim/{spawn,remove}``.
+"""
+
+import math
+import os
+from pathlib import Path
+import re
+import sys
+
+from builtin_interfaces.msg import Time
+import numpy as np
+from rcl_interfaces.msg import FloatingPointRange
+from rcl_interfaces.msg import IntegerRange
+from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import SetParametersResult
+import rclpy
+from rclpy.clock import Clock
+from rclpy.clock import ClockType
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy
+from rclpy.qos import HistoryPolicy
+from rclpy.qos import QoSProfile
+from rclpy.qos import ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from usv_formation.formation import LEADER
+from usv_formation.formation import LEFT_ROLE
+from usv_formation.formation import RIGHT_ROLE
+from usv_formation.geometry import slot_position
+from usv_formation_msgs.msg import FormationAssignment
+from usv_formation_msgs.msg import VesselState
+
+# Every sample must reach every subscriber (a lost state or command would stall a lockstep
+# step or count as a missed one), so data topics are reliable; depth 10 absorbs a burst of
+# republished samples without blocking the publisher.
+STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+COMMAND_QOS = STATE_QOS
+# The manager compares the steps of all vessels' states to detect a silent one; a reader
+# that drops its own backlog (KEEP_LAST 10 while it lags) would see false gaps, so it keeps
+# every sample it has not processed yet (compatible with the publishers' profile).
+BACKLOG_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+STATUS_QOS = STATE_QOS
+# State-like topics whose last value is what matters to a node that starts late.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Alerts are rare events; a late subscriber gets the last few.
+ALERTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+ROSTER_TOPIC = '/formation/roster'
+FORMATION_STATUS_TOPIC = '/formation/status'
+ALERTS_TOPIC = '/formation/alerts'
+GOAL_TOPIC = '/sim/goal'
+SIM_STATUS_TOPIC = '/sim/status'
+CLOCK_TOPIC = '/clock'
+JOIN_SERVICE = '/formation/join'
+LEAVE_SERVICE = '/formation/leave'
+SET_SLOT_SERVICE = '/formation/set_slot'
+SET_FORMATION_SERVICE = '/formation/set_formation'
+SPAWN_SERVICE = '/sim/spawn'
+REMOVE_SERVICE = '/sim/remove'
+
+ROLE_CODES = {LEADER: FormationAssignment.ROLE_LEADER,
+              LEFT_ROLE: FormationAssignment.ROLE_LEFT,
+              RIGHT_ROLE: FormationAssignment.ROLE_RIGHT}
+ROLE_NAMES = {code: name for name, code in ROLE_CODES.items()}
+
+_VESSEL_ID = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
+# Where params/ and models/ are found when a relative path does not exist below the cwd.
+ROOT_ENV = 'USV_FORMATION_ROOT'
+
+
+class ParameterError(ValueError):
+    """A parameter value the node cannot start with; the message names the parameter."""
+
+
+def state_topic(vessel_id):
+    """``/<id>/state``."""
+    return f'/{vessel_id}/state'
+
+
+def command_topic(vessel_id):
+    """``/<id>/cmd``."""
+    return f'/{vessel_id}/cmd'
+
+
+def assignment_topic(vessel_id):
+    """``/<id>/assignment``."""
+    return f'/{vessel_id}/assignment'
+
+
+def vessel_id_error(vessel_id):
+    """Why ``vessel_id`` cannot name a vessel (it becomes a topic namespace), or None."""
+    if not isinstance(vessel_id, str) or not _VESSEL_ID.match(vessel_id):
+        return (f'vessel id {vessel_id!r} must start with a letter and contain only letters, '
+                'digits and underscores (it becomes the topic namespace /<id>/)')
+    return None
+
+
+def sim_time(step, sample_time):
+    """Return the builtin_interfaces/Time of sample ``step`` (step * sample_time)."""
+    nanoseconds = int(round(step * sample_time * 1e9))
+    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+def state_message(vessel_id, step, state, sample_time):
+    """Return the VesselState of ``state`` (``[x, y, speed, heading]``) at a step."""
+    msg = VesselState(id=vessel_id, step=int(step), x=float(state[0]), y=float(state[1]),
+                      speed=float(state[2]), heading=float(state[3]))
+    msg.header.stamp = sim_time(step, sample_time)
+    msg.header.frame_id = 'map'
+    return msg
+
+
+def state_array(msg):
+    """Return ``[x, y, speed, heading]`` of a VesselState."""
+    return np.array([msg.x, msg.y, msg.speed, msg.heading], dtype=float)
+
+
+def free_slot(followed, side, distance, angle, others, clearance):
+    """Return a start state at a follower's slot, clear of the other vessels.
+
+    The point at ``distance`` and ``angle`` from ``followed`` (``[x, y, speed, heading]``)
+    on ``side`` is moved outwards in 5 m steps until it is at least ``clearance`` m from
+    every position in ``others`` (``(M, 2)``); the vessel starts with the followed vessel's
+    speed and heading, so that it is in its slot from the first sample.
+    """
+    others = np.asarray(others, dtype=float).reshape(-1, 2)
+    for extra in np.arange(0.0, 500.0, 5.0):
+        x, y = slot_position(followed[0], followed[1], followed[3], side, distance + extra,
+                             angle)
+        if not len(others) or np.hypot(*(others - [x, y]).T).min() >= clearance:
+            break
+    return np.array([x, y, followed[2], followed[3]], dtype=float)
+
+
+def resolve_path(path):
+    """Return the absolute path of ``path``: as given, below the cwd, or below the repository root.
+
+    The repository root is ``$USV_FORMATION_ROOT`` if set, else the first directory above
+    this module's real location (the source tree under colcon's --symlink-install, or the
+    install tree otherwise) that holds the relative path; so ``params/vessels.yaml`` and
+    ``models`` work from any working directory.
+    """
+    path = os.path.expanduser(str(path))
+    if os.path.isabs(path) or os.path.exists(path):
+        return os.path.abspath(path)
+    roots = []
+    if os.environ.get(ROOT_ENV):
+        roots.append(Path(os.environ[ROOT_ENV]))
+    roots.extend(Path(__file__).resolve().parents)
+    for root in roots:
+        candidate = root / path
+        if candidate.exists():
+            return str(candidate)
+    return os.path.abspath(path)
+
+
+def descriptor(description, read_only=False, float_range=None, integer_range=None):
+    """Return a ParameterDescriptor; ranges are ``(low, high)`` and rclpy enforces them on set."""
+    result = ParameterDescriptor(description=description, read_only=read_only)
+    if float_range is not None:
+        result.floating_point_range = [FloatingPointRange(
+            from_value=float(float_range[0]), to_value=float(float_range[1]), step=0.0)]
+    if integer_range is not None:
+        result.integer_range = [IntegerRange(
+            from_value=int(integer_range[0]), to_value=int(integer_range[1]), step=0)]
+    return result
+
+
+class ValidatedParameters:
+    """Declares a node's parameters and refuses bad values at start and on set.
+
+    ``checks`` maps a parameter name to ``check(value, values) -> reason or None``, where
+    ``values`` holds every parameter's value after the change. A refused set keeps the old
+    value and answers with the reason; ``on_change(names)`` runs after an accepted set.
+    """
+
+    def __init__(self, node, on_change=None):
+        self.node = node
+        self.checks = {}
+        self.on_change = on_change
+        self.values = {}
+        node.add_on_set_parameters_callback(self._on_set)
+
+    def declare(self, name, default, description, check=None, **kwargs):
+        """Declare ``name`` and return its value; ParameterError if it is invalid."""
+        if check is not None:
+            self.checks[name] = check
+        try:
+            value = self.node.declare_parameter(
+                name, default, descriptor(description, **kwargs)).value
+        except (ParameterException, TypeError, ValueError) as error:
+            raise ParameterError(f'invalid parameter {name!r}: {error}') from None
+        self.values[name] = value
+        return value
+
+    def check_all(self):
+        """Run every check on the declared values; ParameterError on the first failure."""
+        for name, check in self.checks.items():
+            reason = check(self.values[name], self.values)
+            if reason:
+                raise ParameterError(f'invalid parameter {name!r} ({self.values[name]!r}): '
+                                     f'{reason}')
+
+    def _on_set(self, parameters):
+        # Declaration sets parameters too; those are checked by check_all() instead.
+        if any(p.name not in self.values for p in parameters):
+            return SetParametersResult(successful=True)
+        values = dict(self.values)
+        values.update({p.name: p.value for p in parameters})
+        for parameter in parameters:
+            check = self.checks.get(parameter.name)
+            reason = check(parameter.value, values) if check else None
+            if reason:
+                return SetParametersResult(
+                    successful=False,
+                    reason=f'{parameter.name} = {parameter.value!r} refused: {reason}')
+        self.values = values
+        if self.on_change is not None:
+            self.on_change({p.name for p in parameters})
+        return SetParametersResult(successful=True)
+
+
+def positive(value, _values=None):
+    """Check: a finite number > 0."""
+    if not math.isfinite(value) or value <= 0:
+        return 'must be a finite number > 0'
+    return None
+
+
+def one_of(*choices):
+    """Check factory: the value is one of ``choices``."""
+    def check(value, _values=None):
+        return None if value in choices else f'must be one of {list(choices)}'
+    return check
+
+
+def point_or_empty(value, _values=None):
+    """Check: unset, ``[]`` or ``[x, y]`` with finite numbers."""
+    if value is None or len(value) == 0:
+        return None
+    if len(value) != 2 or not all(math.isfinite(v) for v in value):
+        return 'must be [x, y] in metres (two finite numbers) or [] for none'
+    return None
+
+
+def steady_timer(node, period, callback):
+    """Create a wall-clock (steady) timer: independent of /clock even with use_sim_time."""
+    return node.create_timer(period, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
+def cli_parameter(args, name):
+    """Return the value of ``-p name:=value`` among the ROS arguments of ``args``, or None.
+
+    The policy nodes need the vessel id before the node exists, to put the node in the
+    vessel's namespace (unique node names, hence unique parameter services).
+    """
+    args = list(sys.argv if args is None else args)
+    inside = False
+    for index, arg in enumerate(args):
+        if arg == '--ros-args':
+            inside = True
+        elif arg == '--':
+            inside = False
+        elif inside and arg in ('-p', '--param') and index + 1 < len(args):
+            key, _, value = args[index + 1].partition(':=')
+            if key == name:
+                return value.strip().strip('\'"')
+    return None
+
+
+def run_node(make_node, args=None, executor_factory=SingleThreadedExecutor):
+    """Run the node built by ``make_node()``: the Jazzy init/spin/shutdown pattern.
+
+    SIGINT and SIGTERM both shut the context down (rclpy's handlers for both are installed
+    explicitly), which ends the spin with ExternalShutdownException: exit code 0, no
+    traceback. A ParameterError at start is one line on stderr and exit code 1. A node may
+    carry a ``finished`` future (its result is the exit code) to end the spin itself.
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
+    node = None
+    code = 0
+    try:
+        node = make_node()
+        executor = executor_factory()
+        executor.add_node(node)
+        finished = getattr(node, 'finished', None)
+        if finished is None:
+            executor.spin()
+        else:
+            executor.spin_until_future_complete(finished)
+            if finished.done():
+                code = finished.result()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ParameterError as error:
+        print(f'{error}', file=sys.stderr)
+        code = 1
+    except Exception:
+        # A callback that was running when a signal shut the context down fails on its
+        # next publish; that is the shutdown, not an error.
+        if rclpy.ok():
+            raise
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

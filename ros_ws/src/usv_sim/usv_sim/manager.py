@@ -1,0 +1,441 @@
+"""The formation manager node: the roster, plug-and-play join and leave, loss handling.
+
+::
+
+    ros2 run usv_sim manager --ros-args -p formation:=params/formations/case1.yaml
+
+It keeps the roster as a :class:`usv_formation.formation.Formation` (every edit goes through
+the core's validated ``with_vessel`` / ``without_vessel`` / ``with_slot``), publishes it latched
+on ``/formation/roster`` and each vessel's slot latched on ``/<id>/assignment``, serves
+``/formation/{join,leave,set_slot,set_formation}``, asks the simulator to spawn joiners and
+publishes every follower's distance and angle error on ``/formation/status`` at every
+sample. Rules (docs/node_graph.md):
+
+- join with only ``follow: X``: X's free side, left first, at ``default_distance`` and
+  ``default_angle_deg``; refused when X is not in the formation, X has no free side, or the
+  id was ever used;
+- a vessel whose state stops for ``lost_after`` samples, or that leaves: its followers move up
+  to the vessel it followed (same side if free, else the other one);
+- the leader's loss is reported loudly (error log and ``/formation/alerts``) and nobody is
+  promoted: its followers, whose followed vessel is gone, publish safe commands (hold
+  heading, formation speed) until ``/formation/set_formation`` names a new leader.
+"""
+
+import math
+
+from geometry_msgs.msg import PointStamped
+import numpy as np
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.node import Node
+from std_msgs.msg import String
+from usv_formation import metrics
+from usv_formation.angles import wrap_angle
+from usv_formation.formation import FormationError
+from usv_formation.formation import LEADER
+from usv_formation.formation import LEFT_ROLE
+from usv_formation.formation import load_formation
+from usv_formation.formation import make_formation
+from usv_formation.formation import parse_formation
+from usv_formation.formation import RIGHT_ROLE
+from usv_formation.formation import VesselSpec
+from usv_formation_msgs.msg import FollowerStatus
+from usv_formation_msgs.msg import FormationAssignment
+from usv_formation_msgs.msg import FormationRoster
+from usv_formation_msgs.msg import FormationStatus
+from usv_formation_msgs.msg import VesselState
+from usv_formation_msgs.srv import JoinFormation
+from usv_formation_msgs.srv import LeaveFormation
+from usv_formation_msgs.srv import RemoveVessel
+from usv_formation_msgs.srv import SetFormation
+from usv_formation_msgs.srv import SetSlot
+from usv_formation_msgs.srv import SpawnVessel
+from usv_sim import graph
+import yaml
+
+_JOIN_ROLES = {JoinFormation.Request.ROLE_LEFT: LEFT_ROLE,
+               JoinFormation.Request.ROLE_RIGHT: RIGHT_ROLE}
+
+
+def _angle_check(value, _values=None):
+    return None if math.isfinite(value) and 0.0 < value <= 180.0 else 'must be in (0, 180] deg'
+
+
+class ManagerNode(Node):
+    """Keeps the roster of one formation and enforces the plug-and-play rules."""
+
+    def __init__(self, **kwargs):
+        super().__init__('formation_manager', **kwargs)
+        params = graph.ValidatedParameters(self)
+        declare = params.declare
+        formation_file = declare(
+            'formation', '', 'Formation YAML to start from (e.g. params/formations/case1.yaml); '
+            'empty: start without vessels (the first joiner must be the leader).',
+            read_only=True)
+        declare('default_distance', 30.0, 'Formation distance (m) of a joiner that gives none.',
+                check=graph.positive, float_range=(0.1, 10000.0))
+        declare('default_angle_deg', 150.0, 'Formation angle (deg) of a joiner that gives none.',
+                check=_angle_check, float_range=(0.001, 180.0))
+        declare('lost_after', 3, 'Samples without a state after which a vessel is declared '
+                'lost and its followers are re-attached.', integer_range=(1, 100_000))
+        declare('leader_start', [250.0, 250.0, 90.0], 'Start pose [x m, y m, heading deg] of a '
+                'leader that joins an empty formation with spawn.',
+                check=lambda v, _=None: None if len(v) == 3 and all(map(math.isfinite, v))
+                else 'must be [x, y, heading_deg], finite')
+        params.check_all()
+        self.params = params.values
+
+        self.formation = None
+        if formation_file:
+            try:
+                self.formation = load_formation(graph.resolve_path(formation_file))
+            except (OSError, FormationError) as error:
+                raise graph.ParameterError(f"invalid parameter 'formation': {error}") from None
+        self.goal = None
+        self.revision = 0
+        self.used_ids = set(self.formation.ids if self.formation else ())
+        self.lost = set()
+        self.leader_lost = False
+        self.last_seen = {}
+        self.latest = {}
+        self.newest_step = -1
+        self.status_step = -1
+        self._step_states = {}
+        self._published = {}
+        self._assignment_pubs = {}
+        self._state_subs = {}
+
+        self._roster_pub = self.create_publisher(FormationRoster, graph.ROSTER_TOPIC,
+                                                 graph.LATCHED_QOS)
+        self._status_pub = self.create_publisher(FormationStatus, graph.FORMATION_STATUS_TOPIC,
+                                                 graph.STATUS_QOS)
+        self._alerts_pub = self.create_publisher(String, graph.ALERTS_TOPIC, graph.ALERTS_QOS)
+        self.create_subscription(PointStamped, graph.GOAL_TOPIC, self._on_goal,
+                                 graph.LATCHED_QOS)
+        # Join and leave await the simulator's answer inside their callbacks; a reentrant group
+        # lets the client's response run meanwhile (no deadlock, no spinning in a callback).
+        group = ReentrantCallbackGroup()
+        self._spawn = self.create_client(SpawnVessel, graph.SPAWN_SERVICE, callback_group=group)
+        self._remove = self.create_client(RemoveVessel, graph.REMOVE_SERVICE,
+                                          callback_group=group)
+        self.create_service(JoinFormation, graph.JOIN_SERVICE, self._on_join,
+                            callback_group=group)
+        self.create_service(LeaveFormation, graph.LEAVE_SERVICE, self._on_leave,
+                            callback_group=group)
+        self.create_service(SetSlot, graph.SET_SLOT_SERVICE, self._on_set_slot)
+        self.create_service(SetFormation, graph.SET_FORMATION_SERVICE, self._on_set_formation)
+        self._apply(self.formation, 'start')
+        self.get_logger().info(
+            f'formation manager: formation={formation_file or "(empty)"} vessels='
+            f'{self.formation.ids if self.formation else []}')
+
+    # --- roster -----------------------------------------------------------------------------
+    def _members(self):
+        return [] if self.formation is None else [
+            vid for vid in self.formation.ids if vid not in self.lost]
+
+    def _assignment(self, spec):
+        msg = FormationAssignment(id=spec.id, role=graph.ROLE_CODES[spec.role])
+        if spec.role == LEADER:
+            # NaN says 'no goal yet' (until /sim/goal arrives); (0, 0) is a valid goal.
+            msg.goal.x, msg.goal.y = self.goal if self.goal is not None else (math.nan,) * 2
+        else:
+            msg.follow = spec.follow
+            msg.distance = float(spec.distance)
+            msg.angle = float(spec.angle)
+        return msg
+
+    def _apply(self, formation, why):
+        """Make ``formation`` the roster; publish the roster and every changed assignment."""
+        self.formation = formation
+        self.revision += 1
+        roster = FormationRoster(revision=self.revision)
+        roster.header.frame_id = 'map'
+        if self.newest_step >= 0:
+            roster.header.stamp = graph.sim_time(self.newest_step, 1.0)
+        for spec in formation.vessels if formation is not None else ():
+            assignment = self._assignment(spec)
+            roster.assignments.append(assignment)
+            if spec.id not in self._state_subs:
+                self.last_seen.setdefault(spec.id, self.newest_step)
+                self._state_subs[spec.id] = self.create_subscription(
+                    VesselState, graph.state_topic(spec.id),
+                    lambda msg, vid=spec.id: self._on_state(vid, msg), graph.BACKLOG_QOS)
+                self._assignment_pubs[spec.id] = self.create_publisher(
+                    FormationAssignment, graph.assignment_topic(spec.id), graph.LATCHED_QOS)
+            if self._published.get(spec.id) != assignment:
+                self._assignment_pubs[spec.id].publish(assignment)
+                self._published[spec.id] = assignment
+        for vid in list(self._state_subs):
+            if formation is None or vid not in formation.ids:
+                self.destroy_subscription(self._state_subs.pop(vid))
+                self._published.pop(vid, None)
+        self._roster_pub.publish(roster)
+        self.get_logger().info(f'roster revision {self.revision} ({why}): ' + ', '.join(
+            f'{a.id}={graph.ROLE_NAMES[a.role]}' + (f'<{a.follow}' if a.follow else '')
+            for a in roster.assignments))
+
+    def _alert(self, text, error=False):
+        # rclpy refuses two severities from one call site, hence two calls.
+        if error:
+            self.get_logger().error(text)
+        else:
+            self.get_logger().warning(text)
+        self._alerts_pub.publish(String(data=text))
+
+    def _on_goal(self, msg):
+        self.goal = (msg.point.x, msg.point.y)
+        if self.formation is not None:
+            self._apply(self.formation, f'goal {self.goal}')
+
+    # --- states, status and loss ------------------------------------------------------------
+    def _on_state(self, vessel_id, msg):
+        if msg.step < self.last_seen.get(vessel_id, -1) or vessel_id in self.lost:
+            return
+        if msg.step > self.newest_step:
+            if self.status_step < self.newest_step:
+                self._publish_status(self.newest_step)
+            self.newest_step = msg.step
+            self._step_states = {}
+            self._check_losses()
+        self.last_seen[vessel_id] = msg.step
+        self.latest[vessel_id] = graph.state_array(msg)
+        if msg.step == self.newest_step:
+            self._step_states[vessel_id] = self.latest[vessel_id]
+            if all(vid in self._step_states for vid in self._members()):
+                self._publish_status(msg.step)
+
+    def _publish_status(self, step):
+        if step <= self.status_step or self.formation is None:
+            return
+        self.status_step = step
+        formation = self.formation
+        states = np.full((len(formation.vessels), 4), np.nan)
+        for i, vid in enumerate(formation.ids):
+            if vid in self._step_states:
+                states[i] = self._step_states[vid]
+        distance_error, angle_error = metrics.follower_errors(formation, states)
+        msg = FormationStatus(step=int(step))
+        msg.header.stamp = graph.sim_time(step, 1.0)
+        msg.header.frame_id = 'map'
+        for column, spec in enumerate(formation.followers):
+            if not (np.isfinite(distance_error[column]) and np.isfinite(angle_error[column])):
+                continue
+            msg.followers.append(FollowerStatus(
+                id=spec.id, follow=spec.follow,
+                distance=float(distance_error[column] + spec.distance),
+                angle=float(wrap_angle(angle_error[column] + spec.angle)),
+                distance_error=float(distance_error[column]),
+                angle_error=float(angle_error[column])))
+        self._status_pub.publish(msg)
+
+    def _check_losses(self):
+        lost_after = self.params['lost_after']
+        for vid in self._members():
+            silent = self.newest_step - self.last_seen.get(vid, self.newest_step)
+            if silent >= lost_after:
+                self._lose(vid, f'no state for {silent} samples')
+
+    def _lose(self, vessel_id, why):
+        spec = self.formation.vessel(vessel_id)
+        if spec.role == LEADER:
+            self.lost.add(vessel_id)
+            self.leader_lost = True
+            self._alert(f'LEADER {vessel_id} LOST ({why}): nobody is promoted; its followers '
+                        'hold heading at the formation speed (safe commands) until '
+                        f'{graph.SET_FORMATION_SERVICE} names a new leader', error=True)
+            return
+        try:
+            formation = self.formation.without_vessel(vessel_id)
+        except FormationError as error:
+            self.lost.add(vessel_id)
+            self._alert(f'vessel {vessel_id} lost ({why}) but its followers cannot be '
+                        f're-attached: {error}', error=True)
+            return
+        moved = [v.id for v in self.formation.vessels if v.follow == vessel_id]
+        self._alert(f'vessel {vessel_id} lost ({why}); re-attached {moved} to {spec.follow} '
+                    f'at step {self.newest_step}')
+        self._apply(formation, f'{vessel_id} lost')
+        if self._remove.service_is_ready():
+            self._remove.call_async(RemoveVessel.Request(id=vessel_id))
+
+    # --- services ---------------------------------------------------------------------------
+    def _next_free_id(self):
+        number = 0
+        while f'usv{number}' in self.used_ids:
+            number += 1
+        return f'usv{number}'
+
+    def _plan_join(self, request):
+        """``(reason, None)`` for a refused join, else ``('', new formation, spec)``."""
+        vid = request.id or self._next_free_id()
+        error = graph.vessel_id_error(vid)
+        if error:
+            return error, None, None
+        if vid in self.used_ids:
+            return (f'id {vid!r} is taken (it is or was in the formation; ids are never '
+                    'reused)'), None, None
+        if request.role == JoinFormation.Request.ROLE_LEADER:
+            if self.formation is not None:
+                return (f'the formation has a leader already ({self.formation.leader.id}); '
+                        'join as a follower'), None, None
+            x, y, heading = self.params['leader_start']
+            spec = VesselSpec(vid, LEADER, x, y, math.radians(heading), 5.0)
+            try:
+                return '', make_formation('runtime', [spec], None, 'join'), spec
+            except FormationError as error:
+                return str(error), None, None
+        if self.formation is None:
+            return 'the formation is empty: the first vessel must join as the leader', None, None
+        follow = request.follow
+        if not follow:
+            return 'a follower must name the vessel it follows (follow)', None, None
+        if follow not in self._members():
+            return (f'no vessel {follow!r} in the formation to follow (members: '
+                    f'{self._members()})'), None, None
+        taken = {v.role: v.id for v in self.formation.vessels if v.follow == follow}
+        if request.role == JoinFormation.Request.ROLE_ANY:
+            free = [role for role in (LEFT_ROLE, RIGHT_ROLE) if role not in taken]
+            if not free:
+                return (f'{follow!r} has no free side (left: {taken[LEFT_ROLE]}, right: '
+                        f'{taken[RIGHT_ROLE]})'), None, None
+            role = free[0]
+        elif request.role in _JOIN_ROLES:
+            role = _JOIN_ROLES[request.role]
+            if role in taken:
+                return f'the {role} side of {follow!r} is taken by {taken[role]}', None, None
+        else:
+            return f'unknown role {request.role} (0 leader, 1 left, 2 right, 255 any)', None, None
+        distance = request.distance or self.params['default_distance']
+        angle = request.angle or math.radians(self.params['default_angle_deg'])
+        followed = self.latest.get(follow)
+        position = (0.0, 0.0) if followed is None else followed[:2]
+        spec = VesselSpec(vid, role, float(position[0]), float(position[1]), follow=follow,
+                          distance=float(distance), angle=float(angle))
+        try:
+            return '', self.formation.with_vessel(spec), spec
+        except FormationError as error:
+            return str(error), None, None
+
+    async def _on_join(self, request, response):
+        reason, formation, spec = self._plan_join(request)
+        if not reason and request.spawn and not self._spawn.service_is_ready():
+            reason = f'the simulator ({graph.SPAWN_SERVICE}) is not available to spawn it'
+        if reason:
+            response.accepted = False
+            response.reason = reason
+            self.get_logger().warning(f'join of {request.id or "(new id)"} refused: {reason}')
+            return response
+        previous = self.formation
+        # Reserve the id and the slot before awaiting the simulator, so that a concurrent
+        # join sees them taken.
+        self.used_ids.add(spec.id)
+        self._apply(formation, f'{spec.id} joins')
+        if request.spawn:
+            spawn = self._spawn_request(spec)
+            result = await self._spawn.call_async(spawn)
+            if not result.success:
+                self._apply(previous, f'{spec.id} could not be spawned')
+                response.accepted = False
+                response.reason = f'the simulator refused to spawn {spec.id}: {result.reason}'
+                self.get_logger().warning(response.reason)
+                return response
+            self.last_seen[spec.id] = max(self.newest_step, result.state.step)
+        response.accepted = True
+        response.assignment = self._assignment(spec)
+        self.get_logger().info(f'{spec.id} joined as {spec.role}'
+                               + (f' of {spec.follow}' if spec.follow else ''))
+        return response
+
+    def _spawn_request(self, spec):
+        request = SpawnVessel.Request(id=spec.id, has_pose=True)
+        if spec.role == LEADER:
+            request.x, request.y, request.heading = spec.x, spec.y, spec.heading
+            request.speed = spec.speed
+            return request
+        # The simulator places it at its slot around the followed vessel's state of the
+        # step it spawns at (the roster it reads was published before this request); a pose
+        # computed here could be steps old in lockstep.
+        request.has_pose = False
+        return request
+
+    async def _on_leave(self, request, response):
+        reason = ''
+        if self.formation is None or request.id not in self.formation.ids:
+            reason = f'no vessel {request.id!r} in the formation'
+        elif self.formation.vessel(request.id).role == LEADER:
+            reason = (f'the leader {request.id!r} cannot leave; name another leader with '
+                      f'{graph.SET_FORMATION_SERVICE} first')
+        else:
+            try:
+                formation = self.formation.without_vessel(request.id)
+            except FormationError as error:
+                reason = str(error)
+        if reason:
+            response.accepted = False
+            response.reason = reason
+            self.get_logger().warning(f'leave of {request.id!r} refused: {reason}')
+            return response
+        self._apply(formation, f'{request.id} leaves')
+        if self._remove.service_is_ready():
+            result = await self._remove.call_async(RemoveVessel.Request(id=request.id))
+            if not result.success:
+                self.get_logger().warning(f'simulator: {result.reason}')
+        response.accepted = True
+        return response
+
+    def _on_set_slot(self, request, response):
+        reason = ''
+        if self.formation is None or request.id not in self.formation.ids:
+            reason = f'no vessel {request.id!r} in the formation'
+        elif not (math.isfinite(request.distance) and request.distance > 0.0):
+            reason = f'distance must be a finite number > 0 m, got {request.distance!r}'
+        elif not (math.isfinite(request.angle) and 0.0 < request.angle <= math.pi):
+            reason = f'angle must be in (0, pi] rad, got {request.angle!r}'
+        else:
+            try:
+                formation = self.formation.with_slot(request.id, request.distance,
+                                                     request.angle)
+            except FormationError as error:
+                reason = str(error)
+        response.accepted = not reason
+        response.reason = reason
+        if reason:
+            self.get_logger().warning(f'set_slot of {request.id!r} refused: {reason}')
+        else:
+            self._apply(formation, f'slot of {request.id}: {request.distance:.2f} m, '
+                                   f'{math.degrees(request.angle):.2f} deg')
+        return response
+
+    def _on_set_formation(self, request, response):
+        try:
+            if request.formation_yaml:
+                try:
+                    mapping = yaml.safe_load(request.formation_yaml)
+                except yaml.YAMLError as error:
+                    raise FormationError(f'formation_yaml: not valid YAML: {error}') from None
+                formation = parse_formation(mapping, 'formation_yaml')
+            elif request.path:
+                formation = load_formation(graph.resolve_path(request.path))
+            else:
+                raise FormationError('give formation_yaml or path')
+            current = set(self._members())
+            if set(formation.ids) != current:
+                raise FormationError(
+                    f'{formation.name}: a new formation must have the vessels of the current '
+                    f'one (join and leave change the members): missing '
+                    f'{sorted(current - set(formation.ids))}, unknown '
+                    f'{sorted(set(formation.ids) - current)}')
+        except (OSError, FormationError) as error:
+            response.accepted = False
+            response.reason = str(error)
+            self.get_logger().warning(f'set_formation refused: {error}')
+            return response
+        self.leader_lost = False
+        self._apply(formation, f'new formation {formation.name!r}')
+        response.accepted = True
+        return response
+
+
+def main(args=None):
+    """Entry point of ``ros2 run usv_sim manager``."""
+    return graph.run_node(lambda: ManagerNode(), args)

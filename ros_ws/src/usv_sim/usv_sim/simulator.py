@@ -1,0 +1,449 @@
+r"""The simulator node: owns the vessels and integrates eq. (1) with the formation core.
+
+::
+
+    ros2 run usv_sim simulator --ros-args -p formation:=params/formations/case1.yaml \\
+        -p goal:=[450.0,450.0] -p mode:=lockstep
+
+At every sample ``k`` it publishes each active vessel's ``/<id>/state`` (step ``k``), the
+simulated time on ``/clock`` (``k * sample_time``) and ``/sim/status``; it consumes
+``/<id>/cmd``. Lockstep: sample ``k + 1`` is integrated as soon as every active vessel's
+command for ``k`` arrived, or after ``lockstep_timeout`` wall seconds (``sync_timeout`` while a
+vessel has not sent its first command yet); while it waits it republishes the states of ``k``
+every ``resend_period`` so that a node whose subscriptions matched late still gets them.
+Realtime: one sample every ``1 / rate_factor`` wall seconds with the commands that arrived
+for the current step. A vessel without a command for a sample holds heading and speed
+(counted as missing); after ``lost_after`` such samples in a row it is declared lost and no
+longer published. Commands for another step or with a non-finite action are refused and
+counted, never integrated. The run ends when the leader is within ``goal_tolerance`` of the
+goal or after ``max_steps``; the node then logs a summary, publishes a last ``/sim/status``
+with ``done`` set, and stays up until it is shut down.
+"""
+
+import math
+import time
+
+from geometry_msgs.msg import PointStamped
+import numpy as np
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from usv_formation import kinematics
+from usv_formation import mdp
+from usv_formation.angles import wrap_angle
+from usv_formation.formation import FormationError
+from usv_formation.formation import LEADER
+from usv_formation.formation import load_formation
+from usv_formation.formation import SIDE_OF_ROLE
+from usv_formation_msgs.msg import FormationRoster
+from usv_formation_msgs.msg import SimStatus
+from usv_formation_msgs.msg import VesselCommand
+from usv_formation_msgs.msg import VesselCounters
+from usv_formation_msgs.srv import RemoveVessel
+from usv_formation_msgs.srv import SpawnVessel
+from usv_sim import graph
+
+MODES = ('lockstep', 'realtime')
+# How often the lockstep wait and the realtime start are checked (wall s).
+_TICK = 0.02
+
+
+class _Vessel:
+    """One simulated vessel: its state, its command for the current step and its counters."""
+
+    def __init__(self, vessel_id, role, state):
+        self.id = vessel_id
+        self.role = role
+        self.state = np.asarray(state, dtype=float)
+        self.active = True
+        self.synced = False
+        self.pending = None
+        self.published_at = None
+        self.streak = 0
+        self.counters = VesselCounters(id=vessel_id, active=True)
+        self.publisher = None
+        self.subscription = None
+
+
+class SimulatorNode(Node):
+    """Simulates the vessels of a formation file plus those spawned at runtime."""
+
+    def __init__(self, **kwargs):
+        super().__init__('simulator', **kwargs)
+        params = graph.ValidatedParameters(self, self._on_parameters_changed)
+        declare = params.declare
+        self.formation_file = declare(
+            'formation', '', 'Formation YAML (e.g. params/formations/case1.yaml) giving the '
+            'initial vessels and their start states; empty: start without vessels.',
+            read_only=True)
+        declare('vessels', 'params/vessels.yaml', 'Vessel limits file (Table II).',
+                read_only=True)
+        declare('goal', Parameter.Type.DOUBLE_ARRAY, "Leader's goal [x, y] in m ('map' ENU), "
+                "floats (goal:=[450.0,450.0]); unset: the formation file's goal. Can be "
+                'changed while running.', check=graph.point_or_empty)
+        declare('mode', 'lockstep', "'lockstep' (deterministic, as fast as the graph "
+                "answers) or 'realtime' (one sample per 1/rate_factor wall seconds).",
+                check=graph.one_of(*MODES), read_only=True)
+        declare('rate_factor', 1.0, 'Realtime mode: samples per wall second (1.0 = the real '
+                '1 Hz of a 1 s sample time).', check=graph.positive,
+                float_range=(0.01, 1000.0))
+        declare('lockstep_timeout', 1.0, 'Lockstep: wall seconds to wait for the commands of '
+                'a step before the missing vessels hold heading and speed.',
+                check=graph.positive, float_range=(0.001, 600.0))
+        declare('sync_timeout', 30.0, "Wall seconds to wait for a vessel's first command "
+                '(at the start and after a spawn) before it counts as missing.',
+                check=graph.positive, float_range=(0.001, 3600.0))
+        declare('resend_period', 0.2, 'Lockstep: republish the states of the current step '
+                'after this many wall seconds without all commands.', check=graph.positive,
+                float_range=(0.001, 60.0))
+        declare('max_steps', 300, 'The run ends after this many samples.',
+                integer_range=(1, 10_000_000))
+        declare('goal_tolerance', 5.0, 'The run ends when the leader is this close to the '
+                'goal (m).', check=graph.positive, float_range=(0.001, 1000.0))
+        declare('lost_after', 3, 'Samples in a row without a command after which a vessel is '
+                'declared lost and no longer published.', integer_range=(1, 100_000))
+        declare('spawn_clearance', 10.0, 'A vessel spawned at its slot is moved outwards '
+                'until it is at least this far (m) from every other vessel.',
+                check=graph.positive, float_range=(0.0, 1000.0))
+        params.check_all()
+        self.params = params
+        self.mode = params.values['mode']
+        try:
+            self.limits = kinematics.VesselLimits.from_yaml(
+                graph.resolve_path(params.values['vessels']))
+        except (OSError, ValueError) as error:
+            raise graph.ParameterError(f"invalid parameter 'vessels': {error}") from None
+        formation = None
+        if self.formation_file:
+            try:
+                formation = load_formation(graph.resolve_path(self.formation_file))
+            except (OSError, FormationError) as error:
+                raise graph.ParameterError(f"invalid parameter 'formation': {error}") from None
+        self.formation_goal = formation.goal if formation is not None else None
+        if not params.values['goal'] and self.formation_goal is None:
+            raise graph.ParameterError(
+                "parameter 'goal' is required (the formation file has no goal): e.g. "
+                '-p goal:=[450.0,450.0]')
+
+        self.step = 0
+        self.done = False
+        self.reason = ''
+        self.vessels = {}
+        self.roster = {}
+        self.latencies = []
+        self._missing_logged = frozenset()
+        self._step_started = time.monotonic()
+        self._last_publish = self._step_started
+        self._realtime_timer = None
+        self._started = self.mode == 'lockstep'
+
+        self._clock_pub = self.create_publisher(Clock, graph.CLOCK_TOPIC, 10)
+        self._status_pub = self.create_publisher(SimStatus, graph.SIM_STATUS_TOPIC,
+                                                 graph.LATCHED_QOS)
+        self._goal_pub = self.create_publisher(PointStamped, graph.GOAL_TOPIC,
+                                               graph.LATCHED_QOS)
+        self.create_subscription(FormationRoster, graph.ROSTER_TOPIC, self._on_roster,
+                                 graph.LATCHED_QOS)
+        self.create_service(SpawnVessel, graph.SPAWN_SERVICE, self._on_spawn)
+        self.create_service(RemoveVessel, graph.REMOVE_SERVICE, self._on_remove)
+        if formation is not None:
+            for spec, state in zip(formation.vessels, formation.initial_state()):
+                self._add_vessel(spec.id, spec.role, state)
+        self._publish_goal()
+        self._tick_timer = graph.steady_timer(self, _TICK, self._on_tick)
+        self._publish_step()
+        self.get_logger().info(
+            f'simulator: mode={self.mode} formation={self.formation_file or "(none)"} '
+            f'vessels={list(self.vessels)} goal={self.goal} max_steps='
+            f'{params.values["max_steps"]}')
+
+    # --- parameters -------------------------------------------------------------------------
+    @property
+    def goal(self):
+        """Return the current goal of the leader, (x, y) in m."""
+        goal = self.params.values['goal']
+        return tuple(goal) if goal is not None and len(goal) else self.formation_goal
+
+    def _on_parameters_changed(self, names):
+        if 'goal' in names:
+            self._publish_goal()
+            self.get_logger().info(f'goal changed to {self.goal}')
+        if 'rate_factor' in names and self._realtime_timer is not None:
+            self._start_realtime_timer()
+
+    def _publish_goal(self):
+        msg = PointStamped()
+        msg.header.stamp = graph.sim_time(self.step, self.limits.sample_time)
+        msg.header.frame_id = 'map'
+        msg.point.x, msg.point.y = (float(v) for v in self.goal)
+        self._goal_pub.publish(msg)
+
+    # --- vessels ----------------------------------------------------------------------------
+    def _add_vessel(self, vessel_id, role, state):
+        vessel = _Vessel(vessel_id, role, state)
+        vessel.publisher = self.create_publisher(
+            graph.VesselState, graph.state_topic(vessel_id), graph.STATE_QOS)
+        vessel.subscription = self.create_subscription(
+            VesselCommand, graph.command_topic(vessel_id),
+            lambda msg, vid=vessel_id: self._on_command(vid, msg), graph.COMMAND_QOS)
+        self.vessels[vessel_id] = vessel
+        return vessel
+
+    def _deactivate(self, vessel, why):
+        vessel.active = False
+        vessel.counters.active = False
+        vessel.pending = None
+        self.destroy_subscription(vessel.subscription)
+        vessel.subscription = None
+        self.get_logger().warning(f'vessel {vessel.id} {why}; it is no longer simulated')
+
+    def _active(self):
+        return [v for v in self.vessels.values() if v.active]
+
+    def _on_roster(self, msg):
+        self.roster = {a.id: a for a in msg.assignments}
+        for assignment in msg.assignments:
+            vessel = self.vessels.get(assignment.id)
+            role = graph.ROLE_NAMES.get(assignment.role)
+            if vessel is not None and role is not None and role != vessel.role:
+                self.get_logger().info(f'vessel {vessel.id}: role {vessel.role} -> {role}')
+                vessel.role = role
+
+    def _on_spawn(self, request, response):
+        reason, state = self._spawn_state(request)
+        if reason:
+            response.success = False
+            response.reason = reason
+            self.get_logger().warning(f'spawn of {request.id!r} refused: {reason}')
+            return response
+        assignment = self.roster.get(request.id)
+        role = graph.ROLE_NAMES.get(assignment.role) if assignment is not None else None
+        vessel = self._add_vessel(request.id, role or 'left', state)
+        self._publish_state(vessel)
+        response.success = True
+        response.state = graph.state_message(vessel.id, self.step, vessel.state,
+                                             self.limits.sample_time)
+        self.get_logger().info(
+            f'spawned {vessel.id} at step {self.step}: x={state[0]:.2f} y={state[1]:.2f} '
+            f'speed={state[2]:.2f} heading={math.degrees(state[3]):.1f} deg')
+        return response
+
+    def _spawn_state(self, request):
+        """``(reason, None)`` for a refused spawn, else ``('', [x, y, speed, heading])``."""
+        error = graph.vessel_id_error(request.id)
+        if error:
+            return error, None
+        if self.done:
+            return f'the run has ended ({self.reason})', None
+        if request.id in self.vessels:
+            return f'vessel {request.id!r} exists already (ids are never reused)', None
+        if request.has_pose:
+            values = (request.x, request.y, request.speed, request.heading)
+            if not all(math.isfinite(v) for v in values):
+                return 'pose must be finite', None
+            if request.speed < 0.0:
+                return 'speed must be >= 0 m/s', None
+            return '', np.array([request.x, request.y, request.speed,
+                                 wrap_angle(request.heading)])
+        assignment = self.roster.get(request.id)
+        if assignment is None or assignment.role == graph.FormationAssignment.ROLE_LEADER:
+            return (f'no pose given and {request.id!r} has no follower slot in '
+                    f'{graph.ROSTER_TOPIC} to place it at'), None
+        followed = self.vessels.get(assignment.follow)
+        if followed is None or not followed.active:
+            return f'the vessel it follows, {assignment.follow!r}, is not simulated', None
+        side = SIDE_OF_ROLE[graph.ROLE_NAMES[assignment.role]]
+        others = [v.state[:2] for v in self._active()]
+        return '', graph.free_slot(followed.state, side, assignment.distance, assignment.angle,
+                                   others, self.params.values['spawn_clearance'])
+
+    def _on_remove(self, request, response):
+        vessel = self.vessels.get(request.id)
+        if vessel is None or not vessel.active:
+            response.success = False
+            response.reason = f'no active vessel {request.id!r}'
+            return response
+        self._deactivate(vessel, 'was removed')
+        response.success = True
+        self._maybe_advance()
+        return response
+
+    # --- commands and stepping ----------------------------------------------------------------
+    def _on_command(self, vessel_id, msg):
+        vessel = self.vessels[vessel_id]
+        if self.done or not vessel.active:
+            return
+        counters = vessel.counters
+        if msg.step != self.step or vessel.pending is not None or msg.id != vessel_id:
+            counters.rejected_step += 1
+            why = (f'id {msg.id!r} on the topic of {vessel_id!r}' if msg.id != vessel_id
+                   else f'step {msg.step} but the current step is {self.step}'
+                   if msg.step != self.step else f'a second command for step {msg.step}')
+            self.get_logger().warning(f'command of {vessel_id} refused: {why}',
+                                      throttle_duration_sec=1.0)
+            return
+        if not (math.isfinite(msg.acceleration) and math.isfinite(msg.turn_rate)):
+            counters.rejected_nonfinite += 1
+            self.get_logger().warning(
+                f'command of {vessel_id} for step {msg.step} refused: non-finite action '
+                f'(acceleration={msg.acceleration}, turn_rate={msg.turn_rate})',
+                throttle_duration_sec=1.0)
+            return
+        # The first answer of a vessel includes its start-up; it is not a latency sample.
+        if vessel.synced and vessel.published_at is not None:
+            self.latencies.append((time.monotonic() - vessel.published_at) * 1e3)
+        vessel.pending = (msg.acceleration, msg.turn_rate, msg.safe_fallback)
+        vessel.synced = True
+        self._maybe_advance()
+
+    def _maybe_advance(self):
+        active = self._active()
+        if (self.mode == 'lockstep' and not self.done and active
+                and all(v.pending is not None for v in active)):
+            self._advance()
+
+    def _on_tick(self):
+        if self.done:
+            return
+        now = time.monotonic()
+        active = self._active()
+        missing = [v for v in active if v.pending is None]
+        if not self._started:
+            if (all(v.synced for v in active) and active) or (
+                    now - self._step_started > self.params.values['sync_timeout']):
+                self._started = True
+                self._start_realtime_timer()
+        elif self.mode == 'lockstep' and missing:
+            timeout = (self.params.values['sync_timeout']
+                       if any(not v.synced for v in missing)
+                       else self.params.values['lockstep_timeout'])
+            if now - self._step_started > timeout:
+                self._log_missing(missing, 'timed out')
+                self._advance()
+                return
+        if missing and not self._realtime_timer and (
+                now - self._last_publish > self.params.values['resend_period']):
+            self._publish_step(resend=True)
+
+    def _start_realtime_timer(self):
+        if self._realtime_timer is not None:
+            self.destroy_timer(self._realtime_timer)
+        self._realtime_timer = graph.steady_timer(
+            self, 1.0 / self.params.values['rate_factor'], self._on_realtime_sample)
+
+    def _on_realtime_sample(self):
+        if self.done:
+            return
+        missing = [v for v in self._active() if v.pending is None]
+        if missing:
+            self._log_missing(missing, 'sample time is up')
+        self._advance()
+
+    def _log_missing(self, missing, why):
+        ids = frozenset(v.id for v in missing)
+        if ids != self._missing_logged:
+            self.get_logger().warning(
+                f'step {self.step}: {why} without a command from {sorted(ids)}; they hold '
+                'heading and speed')
+        self._missing_logged = ids
+
+    def _advance(self):
+        """Integrate every active vessel from sample k to k + 1 and publish k + 1."""
+        active = self._active()
+        if not active:
+            return
+        if all(v.pending is not None for v in active):
+            self._missing_logged = frozenset()
+        accel = np.zeros(len(active))
+        turn_rate = np.zeros(len(active))
+        for i, vessel in enumerate(active):
+            if vessel.pending is None:
+                vessel.counters.missing += 1
+                vessel.streak += 1
+                continue
+            accel[i], turn_rate[i], safe = vessel.pending
+            vessel.counters.commands += 1
+            vessel.counters.safe_fallback += int(safe)
+            vessel.streak = 0
+        states = np.array([v.state for v in active])
+        bounds = kinematics.action_bounds([v.role == LEADER for v in active], self.limits)
+        states = kinematics.step(states, accel, turn_rate, bounds, self.limits.sample_time)
+        self.step += 1
+        for vessel, state in zip(active, states):
+            vessel.state = state
+            vessel.pending = None
+            if vessel.streak >= self.params.values['lost_after']:
+                self._deactivate(vessel, f'sent no command for {vessel.streak} samples '
+                                 '(lost)')
+        distance = self._goal_distance()
+        if distance <= self.params.values['goal_tolerance']:
+            self._finish('goal')
+        elif self.step >= self.params.values['max_steps']:
+            self._finish('max_steps')
+        self._publish_step()
+        if self.done:
+            self._log_summary()
+
+    def _goal_distance(self):
+        leaders = [v for v in self._active() if v.role == LEADER]
+        if not leaders:
+            return math.nan
+        goal = self.goal
+        return float(mdp.goal_distance(leaders[0].state, goal[0], goal[1]))
+
+    def _finish(self, reason):
+        self.done = True
+        self.reason = reason
+        if self._realtime_timer is not None:
+            self.destroy_timer(self._realtime_timer)
+            self._realtime_timer = None
+
+    # --- publishing -------------------------------------------------------------------------
+    def _publish_state(self, vessel, resend=False):
+        # A republished state keeps its first publication time for the latency figure.
+        if not resend:
+            vessel.published_at = time.monotonic()
+        vessel.publisher.publish(graph.state_message(vessel.id, self.step, vessel.state,
+                                                     self.limits.sample_time))
+
+    def _publish_step(self, resend=False):
+        stamp = graph.sim_time(self.step, self.limits.sample_time)
+        for vessel in self._active():
+            self._publish_state(vessel, resend)
+        self._clock_pub.publish(Clock(clock=stamp))
+        now = time.monotonic()
+        if not resend:
+            self._status_pub.publish(self.status())
+            self._step_started = now
+        self._last_publish = now
+
+    def status(self):
+        """Return the SimStatus of the current sample."""
+        msg = SimStatus(step=self.step, mode=self.mode, done=self.done, reason=self.reason,
+                        goal_distance=self._goal_distance(),
+                        vessels=[v.counters for v in self.vessels.values()])
+        msg.header.stamp = graph.sim_time(self.step, self.limits.sample_time)
+        msg.header.frame_id = 'map'
+        if self.latencies:
+            p50, p99 = np.percentile(self.latencies, [50.0, 99.0])
+            msg.latency_p50_ms, msg.latency_p99_ms = float(p50), float(p99)
+            msg.latency_max_ms = float(max(self.latencies))
+        else:
+            msg.latency_p50_ms = msg.latency_p99_ms = msg.latency_max_ms = math.nan
+        return msg
+
+    def _log_summary(self):
+        status = self.status()
+        counters = ', '.join(
+            f'{c.id}: {c.commands} cmds, {c.missing} missing, {c.rejected_step} wrong-step, '
+            f'{c.rejected_nonfinite} non-finite, {c.safe_fallback} safe'
+            f'{"" if c.active else " (lost/removed)"}' for c in status.vessels)
+        self.get_logger().info(
+            f'run ended at step {self.step} ({self.reason}), leader {status.goal_distance:.2f} m '
+            f'from the goal; latency p50 {status.latency_p50_ms:.2f} ms p99 '
+            f'{status.latency_p99_ms:.2f} ms; {counters}')
+
+
+def main(args=None):
+    """Entry point of ``ros2 run usv_sim simulator``."""
+    return graph.run_node(lambda: SimulatorNode(), args)

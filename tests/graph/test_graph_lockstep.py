@@ -1,0 +1,51 @@
+"""(a) case1 in lockstep, one process per vessel, equals the offline evaluator to 1e-6 m."""
+
+from graph_harness import evaluator_states
+from graph_harness import have_models
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.ros
+
+GOAL = (450.0, 450.0)
+
+
+@pytest.mark.parametrize('controller', [
+    'classical',
+    pytest.param('ddpg', marks=pytest.mark.skipif(not have_models(),
+                                                  reason='models/*.pt not trained yet')),
+])
+def test_case1_lockstep_equals_the_offline_evaluator(launch, watch, controller):
+    graph = launch('case1', GOAL, controller=controller)
+    ids = graph.formation.ids
+    watcher = watch(ids)
+    graph.start_policies()
+    watcher.spin_until(lambda: watcher.done, graph)
+
+    expected = evaluator_states(graph.formation, GOAL, controller)
+    steps = watcher.step
+    assert watcher.sim_status.reason == 'goal', graph.describe()
+    assert steps == len(expected) - 1, (steps, len(expected) - 1)
+    watcher.spin_until(lambda: all(steps in watcher.states[v] for v in ids), graph)
+    for column, vid in enumerate(ids):
+        np.testing.assert_allclose(watcher.trajectory(vid, steps)[:, :2],
+                                   expected[:, column, :2], rtol=0, atol=1e-6, err_msg=vid)
+    for counters in watcher.sim_status.vessels:
+        assert (counters.commands, counters.missing, counters.rejected_step,
+                counters.rejected_nonfinite, counters.safe_fallback) == (steps, 0, 0, 0, 0)
+    assert graph.alive(), graph.describe()
+
+
+def test_case1_with_the_fleet_host_equals_the_offline_evaluator(launch, watch):
+    graph = launch('case1', GOAL)
+    watcher = watch(graph.formation.ids)
+    graph.start_fleet(executor='events')
+    watcher.spin_until(lambda: watcher.done, graph)
+    expected = evaluator_states(graph.formation, GOAL, 'classical')
+    steps = watcher.step
+    assert steps == len(expected) - 1
+    watcher.spin_until(lambda: all(steps in watcher.states[v] for v in graph.formation.ids),
+                       graph)
+    for column, vid in enumerate(graph.formation.ids):
+        np.testing.assert_allclose(watcher.trajectory(vid, steps)[:, :2],
+                                   expected[:, column, :2], rtol=0, atol=1e-6, err_msg=vid)

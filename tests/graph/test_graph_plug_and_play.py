@@ -1,0 +1,92 @@
+"""Plug-and-play: (b) join, (c) loss and re-attachment, (d) a slot changed at runtime."""
+
+import math
+import signal
+
+from graph_harness import call
+import pytest
+
+pytestmark = pytest.mark.ros
+
+# Straight north, out of reach: the tests end the wait by step counts, not by the goal, so
+# that they do not depend on how fast lockstep runs on this machine.
+FAR_GOAL = (250.0, 100000.0)
+LONG = {'max_steps': 100000}
+# Documented in docs/node_graph.md: a follower that goes silent is re-attached within
+# simulator lost_after + manager lost_after + 2 samples of its last command.
+SIM_LOST_AFTER = 3
+MANAGER_LOST_AFTER = 3
+
+
+def settled(status, distance, angle):
+    """Return whether |distance error| < 1 m and |angle error| < 2 deg (the evaluator's bar)."""
+    return (abs(status.distance - distance) < 1.0
+            and abs(math.degrees(status.angle - angle)) < 2.0)
+
+
+def test_a_follower_joins_with_only_follow_and_settles_into_its_slot(launch, watch,
+                                                                     processes):
+    graph = launch('case1', FAR_GOAL, sim_params=LONG)
+    watcher = watch(graph.formation.ids + ['usv3'])
+    graph.start_policies()
+    watcher.spin_until(lambda: watcher.step >= 5, graph)
+    joiner = processes.start(['ros2', 'run', 'usv_policy', 'follower', '--ros-args',
+                              '-p', 'follow:=usv1', '-p', 'controller:=classical'])
+    joiner.wait_for_line(r'usv3: joined: left follower of usv1 at 30.00 m, 150.00 deg')
+    watcher.spin_until(lambda: 'usv3' in watcher.counters()
+                       and watcher.counters()['usv3'].commands >= 80, graph)
+    assert joiner.returncode is None, joiner.describe()
+    counters = watcher.counters()['usv3']
+    assert counters.active and counters.missing == 0, counters
+    assert watcher.assignments['usv3'][-1][1].follow == 'usv1'
+    status = watcher.last_follower_status('usv3')
+    assert settled(status, 30.0, math.radians(150.0)), status
+    for vid in graph.formation.ids:
+        assert watcher.counters()[vid].missing == 0, f'{vid}\n{graph.describe()}'
+
+
+def test_a_killed_follower_is_replaced_by_the_vessel_it_followed(launch, watch):
+    graph = launch('case3', FAR_GOAL, sim_params={**LONG, 'lost_after': SIM_LOST_AFTER},
+                   manager_params={'lost_after': MANAGER_LOST_AFTER})
+    watcher = watch(graph.formation.ids)
+    graph.start_policies()
+    watcher.spin_until(lambda: watcher.step >= 20, graph)
+    victim = graph.policies.pop('usv3')
+    victim._signal_group(signal.SIGKILL)
+    victim.wait()
+    killed_at = watcher.step
+
+    def reattached(vid):
+        return [step for step, a in watcher.assignments[vid] if a.follow == 'usv1']
+    watcher.spin_until(lambda: reattached('usv4') and reattached('usv5'), graph)
+    bound = SIM_LOST_AFTER + MANAGER_LOST_AFTER + 2
+    for vid, role in (('usv4', 1), ('usv5', 2)):
+        step = reattached(vid)[0]
+        assert step - killed_at <= bound, f'{vid} {killed_at} {step}\n{graph.describe()}'
+        assert watcher.assignments[vid][-1][1].role == role
+    end = watcher.step + 60
+    watcher.spin_until(lambda: watcher.step >= end, graph)
+    counters = watcher.counters()
+    assert not counters['usv3'].active
+    for vid in ('usv0', 'usv1', 'usv2', 'usv4', 'usv5'):
+        assert counters[vid].missing == 0, f'{counters[vid]}\n{graph.describe()}'
+        assert counters[vid].commands == watcher.step, (vid, counters[vid])
+    for vid in ('usv4', 'usv5'):
+        assert settled(watcher.last_follower_status(vid), 30.0, math.radians(150.0))
+
+
+def test_a_slot_changed_at_runtime_moves_the_follower(launch, watch, ros_harness):
+    from usv_formation_msgs.srv import SetSlot
+
+    graph = launch('case1', FAR_GOAL, sim_params=LONG)
+    watcher = watch(graph.formation.ids)
+    graph.start_policies()
+    watcher.spin_until(lambda: watcher.step >= 10, graph)
+    response = call(ros_harness, watcher.node, SetSlot, '/formation/set_slot',
+                    SetSlot.Request(id='usv1', distance=45.0, angle=math.radians(120.0)))
+    assert response.accepted, response.reason
+    end = watcher.step + 150
+    watcher.spin_until(lambda: watcher.step >= end, graph)
+    assert watcher.assignments['usv1'][-1][1].distance == 45.0
+    assert settled(watcher.last_follower_status('usv1'), 45.0, math.radians(120.0))
+    assert settled(watcher.last_follower_status('usv2'), 30.0, math.radians(150.0))

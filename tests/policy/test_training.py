@@ -1,0 +1,117 @@
+"""Trainer smoke test, OU noise and the evaluator's JSON schema."""
+
+import json
+import math
+import os
+
+import numpy as np
+import torch
+from usv_formation import kinematics
+from usv_policy import evaluate, train
+from usv_policy.actor import load_actors
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+LIMITS = kinematics.VesselLimits.from_yaml(os.path.join(ROOT, 'params', 'vessels.yaml'))
+
+
+def test_ou_noise_statistics_and_seeding():
+    theta, sigma = 0.15, 0.2
+    noise = train.OrnsteinUhlenbeck((64, 2), 0.0, theta, sigma, np.random.default_rng(3))
+    raw = np.array([noise().copy() for _ in range(2000)])
+    samples = raw[200:]
+    stationary = sigma / math.sqrt(2 * theta - theta ** 2)
+    assert abs(samples.mean()) < 0.05
+    assert abs(samples.std() - stationary) < 0.05 * stationary
+    lag1 = np.mean(samples[1:] * samples[:-1]) / samples.var()
+    assert abs(lag1 - (1 - theta)) < 0.03
+    again = train.OrnsteinUhlenbeck((64, 2), 0.0, theta, sigma, np.random.default_rng(3))
+    np.testing.assert_array_equal(again(), raw[0])
+    first = train.OrnsteinUhlenbeck((4,), 0.0, theta, sigma, np.random.default_rng(7))
+    second = train.OrnsteinUhlenbeck((4,), 0.0, theta, sigma, np.random.default_rng(7))
+    np.testing.assert_array_equal([first() for _ in range(5)], [second() for _ in range(5)])
+    first.reset(np.array([True, False, True, False]))
+    assert first.value[0] == 0.0 and first.value[2] == 0.0 and first.value[1] != 0.0
+
+
+def test_config_overrides_and_unknown_keys(tmp_path):
+    config = train.TrainConfig.from_yaml(None, ['num_envs=3', 'tau=0.01', 'hidden=[8, 8]'])
+    assert config.num_envs == 3 and config.tau == 0.01 and config.hidden == [8, 8]
+    try:
+        train.TrainConfig.from_yaml(None, ['no_such_option=1'])
+    except ValueError as error:
+        assert 'no_such_option' in str(error)
+    else:
+        raise AssertionError('unknown option accepted')
+
+
+def test_smoke_train_exports_working_torchscript(tmp_path):
+    out = tmp_path / 'models'
+    paths = train.run([
+        '--config', os.path.join(ROOT, 'params', 'training.yaml'),
+        '--set', f'formation={os.path.join(ROOT, "params", "formations", "training.yaml")}',
+        '--set', f'vessels={os.path.join(ROOT, "params", "vessels.yaml")}',
+        '--set', 'num_envs=4', '--set', 'total_steps=300', '--set', 'learning_starts=64',
+        '--set', 'batch_size=32', '--set', 'hidden=[32, 32]', '--set', 'log_every_s=1000',
+        '--set', 'checkpoint_every=100', '--set', f'checkpoint_dir={tmp_path / "ck"}',
+        '--set', 'run_name=smoke', '--set', f'export_dir={out}', '--set', 'threads=1'])
+    assert sorted(paths) == ['leader', 'left', 'right']
+    assert (tmp_path / 'ck' / 'smoke' / 'latest.pt').is_file()
+    with open(out / 'left.json', encoding='utf-8') as stream:
+        layout = json.load(stream)['observation_layout']['name']
+    actors = load_actors(str(out), layout, LIMITS)
+    rng = np.random.default_rng(1)
+    for role, actor in actors.items():
+        obs = rng.normal(size=(16, actor.layout.size))
+        action = actor(obs)
+        assert action.shape == (16, 1 if role == 'leader' else 2)
+        assert np.all(np.isfinite(action))
+    # Resume continues from the checkpoint.
+    resumed = train.run(['--resume', str(tmp_path / 'ck' / 'smoke' / 'latest.pt'),
+                         '--set', f'export_dir={tmp_path / "again"}'])
+    assert os.path.isfile(resumed['left'])
+
+
+def test_export_matches_the_trained_ensemble(tmp_path):
+    mask = torch.tensor([[[0.0, 1.0]], [[1.0, 1.0]], [[1.0, 1.0]]])
+    actor = train.Actor(7, [16, 16], mask)
+    scale = torch.full((3, 7), 2.0)
+    scale[0, 1:] = 0.0
+    from usv_formation import mdp
+    layout = mdp.follower_layout('relative')
+    config = train.TrainConfig(follower_layout='relative')
+    train.export_actors(actor, config, scale, (mdp.LEADER_LAYOUT, layout, layout), LIMITS,
+                        str(tmp_path))
+    actors = load_actors(str(tmp_path), 'relative', LIMITS)
+    obs = torch.randn(3, 10, 7)
+    obs[0, :, 1:] = 0.0
+    with torch.no_grad():
+        expected = actor(obs * scale[:, None]) * train.action_scale(LIMITS)[:, None]
+    np.testing.assert_allclose(actors['leader'](obs[0, :, :1].numpy())[:, 0],
+                               expected[0, :, 1].numpy(), rtol=1e-5, atol=1e-7)
+    for r, role in ((1, 'left'), (2, 'right')):
+        np.testing.assert_allclose(actors[role](obs[r].numpy()), expected[r].numpy(),
+                                   rtol=1e-5, atol=1e-7)
+
+
+def test_evaluator_json_schema(tmp_path):
+    out = tmp_path / 'eval.json'
+    code = evaluate.main([
+        '--formation', os.path.join(ROOT, 'params', 'formations', 'case1.yaml'),
+        '--goal', '450,450', '--controller', 'ddpg', '--models', os.path.join(ROOT, 'models'),
+        '--vessels', os.path.join(ROOT, 'params', 'vessels.yaml'), '--steps', '30',
+        '--json', str(out), '--plots', str(tmp_path / 'plots')])
+    assert code == 0
+    runs = json.loads(out.read_text())['runs']
+    assert len(runs) == 1
+    run = runs[0]
+    assert set(run) == {'formation', 'goal', 'controller', 'reached', 'steps',
+                        'leader_time_ratio', 'min_separation_m', 'followers'}
+    assert run['formation'] == 'case1' and run['goal'] == [450.0, 450.0]
+    assert run['controller'] == 'ddpg' and isinstance(run['reached'], bool)
+    assert isinstance(run['steps'], int) and isinstance(run['min_separation_m'], float)
+    assert set(run['followers']) == {'usv1', 'usv2'}
+    for follower in run['followers'].values():
+        assert set(follower) == {'mean_abs_distance_error_m', 'mean_abs_angle_error_deg',
+                                 'settle_step'}
+        assert follower['settle_step'] is None or isinstance(follower['settle_step'], int)
+    assert len(list((tmp_path / 'plots').glob('*.png'))) == 2
