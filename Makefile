@@ -15,10 +15,14 @@ setup:
 test: setup
 	source ./activate.sh && python -m pytest $(TESTS) $(PYTEST_ARGS)
 
-# The main job. Until the mission runner (`ros2 run usv_tools mission`) exists, this prints
-# the workspace's packages and executables from the ament index.
+# The main job: the paper's test case 3 (six vessels, double triangle) flown by the ROS 2 node
+# graph with the shipped actors in lockstep, recorded as a rosbag2 bag and analysed.
+# `make run MISSION_ARGS="--mode realtime --rate-factor 1.0"` etc. changes it (see README).
+MISSION_ARGS ?=
 run: setup
-	source ./activate.sh && python tools/workspace_info.py
+	source ./activate.sh && ros2 run usv_tools mission \
+	  --formation params/formations/case3.yaml --goal 450,450 --mode lockstep \
+	  --controller ddpg --models models $(MISSION_ARGS)
 
 # Remove the colcon build, install and log trees (the next setup rebuilds every package).
 clean:

@@ -23,13 +23,16 @@ def evaluator_run(case, goal, controller='classical', steps=300):
                     steps, limits)
 
 
-def write_run_bag(path, formation, goal, states, storage='mcap', command_filter=None):
+def write_run_bag(path, formation, goal, states, storage='mcap', command_filter=None,
+                  sim_counters=None):
     """
     Write ``states`` ``(S + 1, N, 4)`` as the graph would publish them; return the bag path.
 
     Per step k: every vessel's state k, then its command for step k (k < S).
     ``command_filter(vessel_id, step)`` returns None to drop that command, 'fallback' to
     flag it as safe fallback, 'late' to record it after the next state, else 'ok'.
+    ``sim_counters`` ``{id: {field: value}}`` adds a final ``/sim/status`` with those
+    VesselCounters fields, as the simulator latches it.
     """
     from usv_tools.bag_types import BagTypestore
 
@@ -39,6 +42,7 @@ def write_run_bag(path, formation, goal, states, storage='mcap', command_filter=
         'state': 'usv_formation_msgs/msg/VesselState',
         'cmd': 'usv_formation_msgs/msg/VesselCommand',
         'roster': 'usv_formation_msgs/msg/FormationRoster',
+        'status': 'usv_formation_msgs/msg/SimStatus',
     }
     for msgtype in types.values():
         typestore.ensure(msgtype)
@@ -95,4 +99,16 @@ def write_run_bag(path, formation, goal, states, storage='mcap', command_filter=
                     continue
                 t += 1000
                 writer.write(conns[vessel.id][1], t, raw)
+        if sim_counters is not None:
+            counters = store.types['usv_formation_msgs/msg/VesselCounters']
+            status = classes['status'](
+                header=hdr(states.shape[0] - 1), step=states.shape[0] - 1, mode='lockstep',
+                done=True, reason='goal', goal_distance=0.0,
+                vessels=[counters(**({'id': v.id, 'active': True, 'commands': 0, 'missing': 0,
+                                      'rejected_step': 0, 'rejected_nonfinite': 0,
+                                      'safe_fallback': 0} | sim_counters.get(v.id, {})))
+                         for v in formation.vessels],
+                latency_p50_ms=1.0, latency_p99_ms=1.0, latency_max_ms=1.0)
+            status_conn = writer.add_connection('/sim/status', types['status'], typestore=store)
+            writer.write(status_conn, t + 1000, store.serialize_cdr(status, types['status']))
     return path

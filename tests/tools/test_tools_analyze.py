@@ -88,6 +88,27 @@ def test_analyzer_counts_fallback_missing_and_late_commands(tmp_path):
             run['late_commands']) == (2, 1, 1)
 
 
+def test_analyzer_prefers_the_simulators_own_command_counters(tmp_path):
+    from usv_tools.analyze import analyze
+
+    _, trajectories = evaluator_run('case1', (450.0, 450.0), steps=10)
+    formation, goal, states = trajectories[0]
+
+    def commands(vessel_id, step):
+        # Recorded after the next state, as a recorder can see a command the simulator
+        # still integrated in time: the simulator's counters, not receive times, decide.
+        return 'late' if vessel_id == 'usv0' and step == 2 else 'ok'
+
+    bag = write_run_bag(tmp_path / 'bag', formation, goal, states, 'mcap', commands,
+                        sim_counters={'usv1': {'missing': 2, 'rejected_step': 3}})
+    run, *_ = analyze(bag)
+    assert run['commands']['usv0'] == {'count': 10, 'safe_fallback': 0, 'missing': 0,
+                                       'late': 0}
+    assert run['commands']['usv1'] == {'count': 10, 'safe_fallback': 0, 'missing': 2,
+                                       'late': 3}
+    assert (run['missing_commands'], run['late_commands']) == (2, 3)
+
+
 def test_analyzer_command_line_errors_are_one_line(tmp_path):
     result = subprocess.run([sys.executable, '-m', 'usv_tools.analyze', str(tmp_path / 'none')],
                             capture_output=True, text=True, timeout=60)

@@ -14,8 +14,14 @@ evaluate`` scores its own rollouts; the plots are the evaluator's
 (:func:`usv_policy.evaluate.plot_run`). The formation (roles, followed vessels, slots) and
 the goal come from the latched ``/formation/roster`` in the bag, or from ``--formation`` and
 ``--goal``. The ``/<id>/cmd`` topics add per vessel: commands, safe-fallback commands,
-missing commands (a state sample 0..S-1 with no command for its step) and late commands
-(a command for step k recorded after that vessel's state k+1, or for a step with no state).
+missing commands and late commands. When the bag holds the simulator's latched
+``/sim/status``, its own counters are used: a sample integrated without a command of that
+vessel is missing, a command refused because its step was no longer the current one is
+late. The recorder's receive times cannot tell that: in lockstep a command reaches the
+simulator before the next state is published, but it may reach the recorder after it. Bags
+without ``/sim/status`` (another simulator's) fall back to what the bag shows: a state sample
+0..S-1 with no command for its step is missing, a command for step k recorded after that
+vessel's state k+1 (or for a step with no state) is late.
 
 The JSON is the evaluator's ``{"runs": [run]}``; the run has, beside the evaluator's keys,
 ``"bag"``, ``"vessels"`` (ids in array order) and ``"commands": {id: {"count",
@@ -45,6 +51,8 @@ ROSTER_TOPIC = '/formation/roster'
 STATE_TYPE = 'usv_formation_msgs/msg/VesselState'
 COMMAND_TYPE = 'usv_formation_msgs/msg/VesselCommand'
 ROSTER_TYPE = 'usv_formation_msgs/msg/FormationRoster'
+SIM_STATUS_TOPIC = '/sim/status'
+SIM_STATUS_TYPE = 'usv_formation_msgs/msg/SimStatus'
 ROLE_NAMES = {0: 'leader', 1: 'left', 2: 'right'}
 
 
@@ -60,6 +68,7 @@ class Recording:
     state_times: dict = field(default_factory=dict)   # id -> {step: first receipt time}
     commands: dict = field(default_factory=dict)      # id -> [(time, step, safe_fallback)]
     rosters: list = field(default_factory=list)       # [(time, FormationRoster)]
+    sim_counters: dict = None                         # id -> VesselCounters, last /sim/status
 
 
 def _typestore():
@@ -80,7 +89,7 @@ def read_bag(path):
         # The default typestore is only used by bags that carry no message definitions.
         with AnyReader([path], default_typestore=_typestore()) as reader:
             wanted = [c for c in reader.connections
-                      if c.msgtype in (STATE_TYPE, COMMAND_TYPE, ROSTER_TYPE)]
+                      if c.msgtype in (STATE_TYPE, COMMAND_TYPE, ROSTER_TYPE, SIM_STATUS_TYPE)]
             for connection, timestamp, raw in reader.messages(connections=wanted):
                 msg = reader.deserialize(raw, connection.msgtype)
                 if connection.msgtype == STATE_TYPE:
@@ -91,6 +100,8 @@ def read_bag(path):
                 elif connection.msgtype == COMMAND_TYPE:
                     recording.commands.setdefault(msg.id, []).append(
                         (timestamp, msg.step, bool(msg.safe_fallback)))
+                elif connection.topic == SIM_STATUS_TOPIC:
+                    recording.sim_counters = {c.id: c for c in msg.vessels}
                 elif connection.topic == ROSTER_TOPIC:
                     recording.rosters.append((timestamp, msg))
     except AnyReaderError as e:
@@ -159,19 +170,24 @@ def command_counts(formation, recording, total_steps):
     counts = {}
     for vessel in formation.vessels:
         commands = recording.commands.get(vessel.id, [])
-        state_times = recording.state_times.get(vessel.id, {})
         answered = {step for _, step, _ in commands}
+        counts[vessel.id] = {
+            'count': len(commands),
+            'safe_fallback': sum(1 for _, _, fallback in commands if fallback),
+        }
+        simulator = (recording.sim_counters or {}).get(vessel.id)
+        if simulator is not None:
+            counts[vessel.id].update(missing=int(simulator.missing),
+                                     late=int(simulator.rejected_step))
+            continue
+        state_times = recording.state_times.get(vessel.id, {})
         late = 0
         for timestamp, step, _ in commands:
             following = state_times.get(step + 1)
             if step not in state_times or (following is not None and timestamp > following):
                 late += 1
-        counts[vessel.id] = {
-            'count': len(commands),
-            'safe_fallback': sum(1 for _, _, fallback in commands if fallback),
-            'missing': sum(1 for k in range(total_steps) if k not in answered),
-            'late': late,
-        }
+        counts[vessel.id].update(missing=sum(1 for k in range(total_steps) if k not in answered),
+                                 late=late)
     return counts
 
 
