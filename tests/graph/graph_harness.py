@@ -117,6 +117,11 @@ class Watcher:
         self.node.create_subscription(SimStatus, '/sim/status', self._on_sim_status, latched)
         self.node.create_subscription(FormationStatus, '/formation/status',
                                       self.formation_status.append, deep)
+        # Matching takes a while; a watcher that is not matched yet when the policies start
+        # would miss the first samples. Before any policy runs, the simulator re-sends the
+        # states of step 0 while it waits, so wait until they arrive here.
+        self.spin_until(lambda: self.sim_status is not None and all(
+            0 in self.states[c.id] for c in self.sim_status.vessels if c.id in self.states))
 
     def watch_vessel(self, vid):
         """Record /<vid>/state (by step) and /<vid>/assignment."""

@@ -96,6 +96,10 @@ class ManagerNode(Node):
         self.lost = set()
         self.leader_lost = False
         self.last_seen = {}
+        # Joiners whose spawn the simulator has not answered yet: in lockstep the graph runs
+        # several samples during that round trip, and a vessel that does not exist yet must
+        # not be declared lost for having no state.
+        self.spawning = set()
         self.latest = {}
         self.newest_step = -1
         self.status_step = -1
@@ -231,6 +235,8 @@ class ManagerNode(Node):
     def _check_losses(self):
         lost_after = self.params['lost_after']
         for vid in self._members():
+            if vid in self.spawning:
+                continue
             silent = self.newest_step - self.last_seen.get(vid, self.newest_step)
             if silent >= lost_after:
                 self._lose(vid, f'no state for {silent} samples')
@@ -332,7 +338,11 @@ class ManagerNode(Node):
         self._apply(formation, f'{spec.id} joins')
         if request.spawn:
             spawn = self._spawn_request(spec)
-            result = await self._spawn.call_async(spawn)
+            self.spawning.add(spec.id)
+            try:
+                result = await self._spawn.call_async(spawn)
+            finally:
+                self.spawning.discard(spec.id)
             if not result.success:
                 self._apply(previous, f'{spec.id} could not be spawned')
                 response.accepted = False
