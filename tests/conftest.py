@@ -23,8 +23,6 @@ Mark ROS tests with ``@pytest.mark.ros``; ``pytest -m 'not ros'`` runs the rest.
 """
 
 import contextlib
-import errno
-import fcntl
 import os
 from pathlib import Path
 import re
@@ -37,45 +35,11 @@ import time
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-DOMAIN_LOCK_DIR = Path('/tmp/usv-ros-domains')
-DOMAIN_IDS = range(1, 101)
-
-
-class DomainLease:
-    """A ROS_DOMAIN_ID held exclusively (fcntl lock) until release() or process exit."""
-
-    def __init__(self, domain_id, fd):
-        self.domain_id = domain_id
-        self._fd = fd
-
-    def release(self):
-        if self._fd is not None:
-            os.close(self._fd)  # closing the descriptor drops the lock
-            self._fd = None
-
-
-def lease_domain():
-    """Return a DomainLease on a ROS domain id that no other live process holds."""
-    DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    with contextlib.suppress(PermissionError):
-        DOMAIN_LOCK_DIR.chmod(0o1777)
-    ids = list(DOMAIN_IDS)
-    start = os.getpid() % len(ids)  # spread concurrent runs over the range
-    for domain_id in ids[start:] + ids[:start]:
-        path = DOMAIN_LOCK_DIR / f'{domain_id}.lock'
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as e:
-            os.close(fd)
-            if e.errno in (errno.EAGAIN, errno.EACCES):
-                continue
-            raise
-        os.ftruncate(fd, 0)
-        os.write(fd, f'{os.getpid()} {" ".join(sys.argv)}\n'.encode())
-        return DomainLease(domain_id, fd)
-    raise RuntimeError(f'all ROS domain ids {DOMAIN_IDS.start}..{DOMAIN_IDS.stop - 1} are '
-                       f'leased (see {DOMAIN_LOCK_DIR})')
+try:
+    from usv_tools.domain_lease import lease_domain
+except ImportError:  # the workspace overlay is not sourced; the module is plain Python
+    sys.path.insert(0, str(REPO_ROOT / 'ros_ws' / 'src' / 'usv_tools'))
+    from usv_tools.domain_lease import lease_domain
 
 
 def ros_test_environment(domain_id):
@@ -98,7 +62,7 @@ def pytest_collection_modifyitems(items):
 @pytest.fixture(scope='session', autouse=True)
 def _session_ros_domain():
     """Hold one domain for the whole session and make it the default of every test."""
-    lease = lease_domain()
+    lease = lease_domain(' '.join(sys.argv))
     saved = {key: os.environ.get(key) for key in ros_test_environment(0)}
     os.environ.update(ros_test_environment(lease.domain_id))
     os.environ.pop('ROS_LOCALHOST_ONLY', None)  # deprecated; would conflict with the range
@@ -116,7 +80,7 @@ def _session_ros_domain():
 @pytest.fixture
 def ros_domain(monkeypatch):
     """Lease a ROS_DOMAIN_ID for this test and put it (and LOCALHOST discovery) in os.environ."""
-    lease = lease_domain()
+    lease = lease_domain(' '.join(sys.argv))
     for key, value in ros_test_environment(lease.domain_id).items():
         monkeypatch.setenv(key, value)
     try:

@@ -165,6 +165,10 @@ def load_actor(models_dir, role, follower_layout, limits):
         warnings.simplefilter('ignore', DeprecationWarning)
         module = torch.jit.load(path, map_location='cpu')
     module.eval()
+    # One thread wherever an actor runs: a batch-1 forward pass gains nothing from more, and
+    # the float32 summation order (so the last bits of an action) depends on the thread
+    # count; with one thread the offline evaluator and the node graph are bit-identical.
+    torch.set_num_threads(1)
     return Actor(path, metadata, layout, module)
 
 

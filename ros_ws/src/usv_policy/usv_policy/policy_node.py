@@ -58,11 +58,8 @@ class VesselController:
         self.limits = limits
         self.follower_layout = None
         if kind == 'ddpg':
-            import torch
             from usv_policy.evaluate import model_follower_layout
 
-            # Batch-1 forward passes gain nothing from threads; the cores are shared.
-            torch.set_num_threads(1)
             self.follower_layout = model_follower_layout(models_dir)
 
     def prepare(self, role):

@@ -11,10 +11,8 @@ With `type` empty the node waits for a publisher on the topic and takes its type
 
 import sys
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rcl_interfaces.msg import ParameterType
 import rclpy
-from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy
@@ -24,6 +22,8 @@ from rclpy.task import Future
 
 from usv_tools.message_json import get_interface
 from usv_tools.message_json import message_to_json
+from usv_tools.node_parameters import declare_read_only
+from usv_tools.node_parameters import ParameterError
 
 _DURABILITY = {
     'volatile': DurabilityPolicy.VOLATILE,
@@ -35,12 +35,10 @@ _RELIABILITY = {
 }
 
 
-class ParameterError(ValueError):
-    """A parameter of the node has a value the node cannot work with."""
-
-
 class EchoNode(Node):
     """Subscribe to one topic and print every message as a JSON line."""
+
+    _declare = declare_read_only
 
     def __init__(self):
         super().__init__('echo')
@@ -97,14 +95,6 @@ class EchoNode(Node):
         else:
             self.get_logger().info(f'waiting for a publisher on {self.topic} to learn its type')
             self._discovery_timer = self.create_timer(0.2, self._discover_type)
-
-    def _declare(self, name, default, param_type, description):
-        descriptor = ParameterDescriptor(name=name, type=param_type, description=description,
-                                         read_only=True)
-        try:
-            return self.declare_parameter(name, default, descriptor).value
-        except ParameterException as e:
-            raise ParameterError(f"invalid parameter '{name}': {e}") from None
 
     def _discover_type(self):
         types = dict(self.get_topic_names_and_types()).get(self.topic, [])

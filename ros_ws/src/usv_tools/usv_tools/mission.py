@@ -26,8 +26,6 @@ is LOCALHOST unless set in the environment.
 import argparse
 import contextlib
 from datetime import datetime
-import errno
-import fcntl
 import math
 import os
 from pathlib import Path
@@ -37,6 +35,8 @@ import sys
 import threading
 import time
 
+from usv_tools.domain_lease import DomainLeaseError
+from usv_tools.domain_lease import lease_domain
 from usv_tools.mission_graph import CONTROLLERS
 from usv_tools.mission_graph import graph_nodes
 from usv_tools.mission_graph import MissionConfig
@@ -44,8 +44,6 @@ from usv_tools.mission_graph import MODES
 from usv_tools.mission_graph import policy_nodes
 from usv_tools.mission_graph import recorder_node
 
-DOMAIN_LOCK_DIR = Path('/tmp/usv-ros-domains')
-DOMAIN_IDS = range(1, 101)
 STOP_GRACE_S = 5.0
 RECORDER_GRACE_S = 30.0
 READY_TIMEOUT_S = 60.0
@@ -61,29 +59,6 @@ class MissionError(Exception):
 
 class Interrupted(Exception):
     """SIGINT or SIGTERM arrived."""
-
-
-def lease_domain():
-    """Return ``(domain_id, fd)``: a ROS domain id no other live process holds a lock on."""
-    DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    with contextlib.suppress(PermissionError):
-        DOMAIN_LOCK_DIR.chmod(0o1777)
-    ids = list(DOMAIN_IDS)
-    start = os.getpid() % len(ids)
-    for domain_id in ids[start:] + ids[:start]:
-        fd = os.open(DOMAIN_LOCK_DIR / f'{domain_id}.lock', os.O_RDWR | os.O_CREAT, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as e:
-            os.close(fd)
-            if e.errno in (errno.EAGAIN, errno.EACCES):
-                continue
-            raise
-        os.ftruncate(fd, 0)
-        os.write(fd, f'{os.getpid()} usv_tools mission\n'.encode())
-        return domain_id, fd
-    raise MissionError(f'every ROS domain id {DOMAIN_IDS.start}..{DOMAIN_IDS.stop - 1} is '
-                       f'leased (see {DOMAIN_LOCK_DIR}); give --domain-id')
 
 
 class Child:
@@ -431,14 +406,18 @@ def main(argv=None):
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, on_signal)
     config, formation, output = _config(args, parser)
-    lease_fd = None
+    lease = None
     domain_id = args.domain_id
     mission = None
     code = 0
     started = time.monotonic()
     try:
         if domain_id is None:
-            domain_id, lease_fd = lease_domain()
+            try:
+                lease = lease_domain('usv_tools mission')
+            except DomainLeaseError as e:
+                raise MissionError(f'{e}; give --domain-id') from None
+            domain_id = lease.domain_id
         mission = Mission(config, output, domain_id, stop)
         pace = f' x{config.rate_factor:g}' if config.mode == 'realtime' else ''
         mission.say(f'{formation.name} to goal ({config.goal[0]:g}, {config.goal[1]:g}), '
@@ -452,8 +431,8 @@ def main(argv=None):
     finally:
         if mission is not None:
             mission.shutdown()
-        if lease_fd is not None:
-            os.close(lease_fd)
+        if lease is not None:
+            lease.release()
     elapsed = time.monotonic() - started
     if code == INTERRUPTED:
         print(f'[mission] interrupted after {elapsed:.1f} s; every process stopped; bag: '

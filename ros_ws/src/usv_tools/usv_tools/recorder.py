@@ -25,10 +25,8 @@ import sys
 import threading
 import time
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rcl_interfaces.msg import ParameterType
 import rclpy
-from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy
@@ -43,14 +41,12 @@ from usv_tools.bag_types import TypeNotFound
 from usv_tools.bag_writer import SplitBagWriter
 from usv_tools.bag_writer import STORAGES
 from usv_tools.message_json import get_interface
+from usv_tools.node_parameters import declare_read_only
+from usv_tools.node_parameters import ParameterError
 
 # After a stop signal, keep taking delivered messages until none arrived for this long.
 DRAIN_QUIET_S = 0.3
 DRAIN_LIMIT_S = 5.0
-
-
-class ParameterError(ValueError):
-    """A parameter of the node has a value the node cannot work with."""
 
 
 def subscription_qos(publisher_profiles, depth):
@@ -70,6 +66,8 @@ def subscription_qos(publisher_profiles, depth):
 
 class RecorderNode(Node):
     """Subscribe (raw) to the selected topics and hand every message to a SplitBagWriter."""
+
+    _declare = declare_read_only
 
     def __init__(self):
         super().__init__('recorder')
@@ -116,14 +114,6 @@ class RecorderNode(Node):
             f'({storage}, split every {split:g} s)')
         self._discover()
         self._timer = self.create_timer(period, self._discover)
-
-    def _declare(self, name, default, param_type, description):
-        descriptor = ParameterDescriptor(name=name, type=param_type, description=description,
-                                         read_only=True)
-        try:
-            return self.declare_parameter(name, default, descriptor).value
-        except ParameterException as e:
-            raise ParameterError(f"invalid parameter '{name}': {e}") from None
 
     def _discover(self):
         wanted = None if self.record_all else set(self.topics)

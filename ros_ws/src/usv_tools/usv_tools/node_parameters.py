@@ -1,0 +1,22 @@
+"""Read-only start-up parameters of the usv_tools nodes, refused with one clear line."""
+
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.exceptions import ParameterException
+
+
+class ParameterError(ValueError):
+    """A parameter of the node has a value the node cannot work with."""
+
+
+def declare_read_only(node, name, default, param_type, description):
+    """Declare ``name`` read-only with a descriptor and return its value.
+
+    Raises:
+        ParameterError: the value given on the command line has the wrong type.
+    """
+    descriptor = ParameterDescriptor(name=name, type=param_type, description=description,
+                                     read_only=True)
+    try:
+        return node.declare_parameter(name, default, descriptor).value
+    except ParameterException as e:
+        raise ParameterError(f"invalid parameter '{name}': {e}") from None
