@@ -13,9 +13,8 @@ pytestmark = pytest.mark.ros
 FAR_GOAL = (250.0, 100000.0)
 LONG = {'max_steps': 100000}
 # Documented in docs/node_graph.md: a follower that goes silent is re-attached within
-# simulator lost_after + manager lost_after + 2 samples of its last command.
+# simulator lost_after + 2 samples of its last command.
 SIM_LOST_AFTER = 3
-MANAGER_LOST_AFTER = 3
 
 
 def settled(status, distance, angle):
@@ -37,7 +36,7 @@ def test_a_follower_joins_with_only_follow_and_settles_into_its_slot(launch, wat
                        and watcher.counters()['usv3'].commands >= 80, graph)
     assert joiner.returncode is None, joiner.describe()
     counters = watcher.counters()['usv3']
-    assert counters.active and counters.missing == 0, counters
+    assert counters.active and counters.missing == 0, f'{counters}\n{graph.describe()}'
     assert watcher.assignments['usv3'][-1][1].follow == 'usv1'
     status = watcher.last_follower_status('usv3')
     assert settled(status, 30.0, math.radians(150.0)), status
@@ -46,8 +45,7 @@ def test_a_follower_joins_with_only_follow_and_settles_into_its_slot(launch, wat
 
 
 def test_a_killed_follower_is_replaced_by_the_vessel_it_followed(launch, watch):
-    graph = launch('case3', FAR_GOAL, sim_params={**LONG, 'lost_after': SIM_LOST_AFTER},
-                   manager_params={'lost_after': MANAGER_LOST_AFTER})
+    graph = launch('case3', FAR_GOAL, sim_params={**LONG, 'lost_after': SIM_LOST_AFTER})
     watcher = watch(graph.formation.ids)
     graph.start_policies()
     watcher.spin_until(lambda: watcher.step >= 20, graph)
@@ -59,7 +57,7 @@ def test_a_killed_follower_is_replaced_by_the_vessel_it_followed(launch, watch):
     def reattached(vid):
         return [step for step, a in watcher.assignments[vid] if a.follow == 'usv1']
     watcher.spin_until(lambda: reattached('usv4') and reattached('usv5'), graph)
-    bound = SIM_LOST_AFTER + MANAGER_LOST_AFTER + 2
+    bound = SIM_LOST_AFTER + 2
     for vid, role in (('usv4', 1), ('usv5', 2)):
         step = reattached(vid)[0]
         assert step - killed_at <= bound, f'{vid} {killed_at} {step}\n{graph.describe()}'

@@ -14,8 +14,10 @@ sample. Rules (docs/node_graph.md):
 - join with only ``follow: X``: X's free side, left first, at ``default_distance`` and
   ``default_angle_deg``; refused when X is not in the formation, X has no free side, or the
   id was ever used;
-- a vessel whose state stops for ``lost_after`` samples, or that leaves: its followers move up
-  to the vessel it followed (same side if free, else the other one);
+- a vessel that the simulator stops simulating (its latched ``/sim/status`` marks it
+  inactive), or, where no simulator status is published (vessels whose states come from
+  elsewhere), whose state stops for ``lost_after`` samples, or that leaves: its followers
+  move up to the vessel it followed (same side if free, else the other one);
 - the leader's loss is reported loudly (error log and ``/formation/alerts``) and nobody is
   promoted: its followers, whose followed vessel is gone, publish safe commands (hold
   heading, formation speed) until ``/formation/set_formation`` names a new leader.
@@ -42,6 +44,7 @@ from usv_formation_msgs.msg import FollowerStatus
 from usv_formation_msgs.msg import FormationAssignment
 from usv_formation_msgs.msg import FormationRoster
 from usv_formation_msgs.msg import FormationStatus
+from usv_formation_msgs.msg import SimStatus
 from usv_formation_msgs.msg import VesselState
 from usv_formation_msgs.srv import JoinFormation
 from usv_formation_msgs.srv import LeaveFormation
@@ -76,7 +79,9 @@ class ManagerNode(Node):
         declare('default_angle_deg', 150.0, 'Formation angle (deg) of a joiner that gives none.',
                 check=_angle_check, float_range=(0.001, 180.0))
         declare('lost_after', 3, 'Samples without a state after which a vessel is declared '
-                'lost and its followers are re-attached.', integer_range=(1, 100_000))
+                'lost and its followers are re-attached; used where no simulator publishes '
+                '/sim/status (which otherwise says which vessels are still simulated).',
+                integer_range=(1, 100_000))
         declare('leader_start', [250.0, 250.0, 90.0], 'Start pose [x m, y m, heading deg] of a '
                 'leader that joins an empty formation with spawn.',
                 check=lambda v, _=None: None if len(v) == 3 and all(map(math.isfinite, v))
@@ -114,6 +119,13 @@ class ManagerNode(Node):
                                                  graph.STATUS_QOS)
         self._alerts_pub = self.create_publisher(String, graph.ALERTS_TOPIC, graph.ALERTS_QOS)
         self.create_subscription(PointStamped, graph.GOAL_TOPIC, self._on_goal,
+                                 graph.LATCHED_QOS)
+        # Where the simulator publishes its status it is the authority on which vessels are
+        # still simulated. Counting silent samples across the per-vessel state topics cannot
+        # be: in lockstep the graph runs hundreds of samples per second, and one topic's
+        # delivery may run several samples behind another's without any vessel being lost.
+        self.simulator_reports = False
+        self.create_subscription(SimStatus, graph.SIM_STATUS_TOPIC, self._on_sim_status,
                                  graph.LATCHED_QOS)
         # Join and leave await the simulator's answer inside their callbacks; a reentrant group
         # lets the client's response run meanwhile (no deadlock, no spinning in a callback).
@@ -232,7 +244,16 @@ class ManagerNode(Node):
                 angle_error=float(angle_error[column])))
         self._status_pub.publish(msg)
 
+    def _on_sim_status(self, msg):
+        self.simulator_reports = True
+        members = self._members()
+        for counters in msg.vessels:
+            if not counters.active and counters.id in members and counters.id not in self.lost:
+                self._lose(counters.id, 'the simulator stopped simulating it')
+
     def _check_losses(self):
+        if self.simulator_reports:
+            return
         lost_after = self.params['lost_after']
         for vid in self._members():
             if vid in self.spawning:
