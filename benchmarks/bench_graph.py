@@ -128,7 +128,7 @@ def wait_started(process, text, timeout=60.0):
     raise RuntimeError(f'{process.log} does not show {text!r}')
 
 
-def run_graph(monitor, formation_path, ids, host, mode, steps, duration=None):
+def run_graph(monitor, formation_path, ids, host, mode, steps, controller, duration=None):
     """One run; returns (status, steps per second, rss of the policy processes)."""
     monitor.reset()
     run = Run()
@@ -145,12 +145,12 @@ def run_graph(monitor, formation_path, ids, host, mode, steps, duration=None):
         if host == 'fleet':
             policies.append(run.start('usv_policy', 'fleet', '--ros-args', '-p',
                                       f'formation:={formation_path}', '-p',
-                                      'controller:=classical', '-p', 'executor:=events'))
+                                      f'controller:={controller}', '-p', 'executor:=events'))
         else:
             for i, vid in enumerate(ids):
                 policies.append(run.start('usv_policy', 'leader' if i == 0 else 'follower',
                                           '--ros-args', '-p', f'vessel_id:={vid}', '-p',
-                                          'controller:=classical'))
+                                          f'controller:={controller}'))
         timeout = (duration or 0) * 1.5 + 600.0
         monitor.spin_until(lambda: monitor.status is not None and monitor.status.done, timeout)
         memory = [rss_mb(p.pid) for p in policies]
@@ -165,9 +165,14 @@ def run_graph(monitor, formation_path, ids, host, mode, steps, duration=None):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--duration', type=float, default=600.0,
-                        help='realtime run length in seconds (the issue asks for 600)')
+                        help='realtime run length in seconds (the issue asks for 600); '
+                        '0 skips the realtime run')
     parser.add_argument('--steps', type=int, default=300, help='lockstep samples per run')
     parser.add_argument('--sizes', default='3,6,12,24')
+    parser.add_argument('--formations', default='',
+                        help='comma-separated formation files to run in lockstep as well')
+    parser.add_argument('--controller', default='classical', choices=('classical', 'ddpg'),
+                        help='controller of every policy node (ddpg: the actors in models/)')
     parser.add_argument('--out', default=str(ROOT / 'output' / 'bench_graph.json'))
     args = parser.parse_args()
     os.environ.setdefault('ROS_DOMAIN_ID', '91')
@@ -177,30 +182,39 @@ def main():
                           'python': sys.version.split()[0],
                           'load_average_start': os.getloadavg()},
               'lockstep': [], 'realtime': None}
+    result['controller'] = args.controller
     out_dir = ROOT / 'output' / 'bench_formations'
-    for size in (int(s) for s in args.sizes.split(',')):
-        path = tree_formation(size, out_dir / f'tree{size}.yaml')
-        ids = [f'usv{i}' for i in range(size)]
+    runs = []
+    for size in (int(s) for s in args.sizes.split(',') if s):
+        runs.append((tree_formation(size, out_dir / f'tree{size}.yaml'),
+                     [f'usv{i}' for i in range(size)]))
+    for name in (n for n in args.formations.split(',') if n):
+        vessels = yaml.safe_load((ROOT / name).read_text())['vessels']
+        runs.append((ROOT / name, [vessel['id'] for vessel in vessels]))
+    for path, ids in runs:
         for host in ('processes', 'fleet'):
-            status, rate, memory = run_graph(monitor, path, ids, host, 'lockstep', args.steps)
+            status, rate, memory = run_graph(monitor, path, ids, host, 'lockstep', args.steps,
+                                             args.controller)
             missing = sum(c.missing for c in status.vessels)
-            entry = {'vessels': size, 'host': host, 'steps': status.step,
+            entry = {'formation': path.stem, 'vessels': len(ids), 'host': host,
+                     'steps': status.step,
                      'steps_per_s': round(rate, 1), 'missing': missing,
                      'rss_mb_per_process': [round(m, 1) for m in memory]}
             result['lockstep'].append(entry)
             print(json.dumps(entry), flush=True)
-    case3 = ROOT / 'params' / 'formations' / 'case3.yaml'
-    steps = int(args.duration)
-    status, _, memory = run_graph(monitor, case3, [f'usv{i}' for i in range(6)], 'processes',
-                                  'realtime', steps, args.duration)
-    result['realtime'] = {
-        'formation': 'case3', 'rate_factor': 1.0, 'duration_s': args.duration,
-        'steps': status.step, 'latency_p50_ms': status.latency_p50_ms,
-        'latency_p99_ms': status.latency_p99_ms, 'latency_max_ms': status.latency_max_ms,
-        'missed_steps': sum(c.missing for c in status.vessels),
-        'rejected': sum(c.rejected_step + c.rejected_nonfinite for c in status.vessels),
-        'rss_mb_per_process': [round(m, 1) for m in memory]}
-    print(json.dumps(result['realtime']), flush=True)
+    if args.duration > 0:
+        case3 = ROOT / 'params' / 'formations' / 'case3.yaml'
+        steps = int(args.duration)
+        status, _, memory = run_graph(monitor, case3, [f'usv{i}' for i in range(6)], 'processes',
+                                      'realtime', steps, args.controller, args.duration)
+        result['realtime'] = {
+            'formation': 'case3', 'rate_factor': 1.0, 'duration_s': args.duration,
+            'steps': status.step, 'latency_p50_ms': status.latency_p50_ms,
+            'latency_p99_ms': status.latency_p99_ms, 'latency_max_ms': status.latency_max_ms,
+            'missed_steps': sum(c.missing for c in status.vessels),
+            'rejected': sum(c.rejected_step + c.rejected_nonfinite for c in status.vessels),
+            'rss_mb_per_process': [round(m, 1) for m in memory]}
+        print(json.dumps(result['realtime']), flush=True)
     result['machine']['load_average_end'] = os.getloadavg()
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=2) + '\n')
