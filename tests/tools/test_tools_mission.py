@@ -16,9 +16,8 @@ HAVE_MODELS = all((REPO_ROOT / 'models' / f'{role}.pt').is_file()
 CONTROLLER = 'ddpg' if HAVE_MODELS else 'classical'
 
 
-def descendants_alive(pid_groups):
-    """Return the live processes of the given process groups (a /proc scan)."""
-    alive = []
+def process_table():
+    """Yield ``(pid, state, parent pid, process group)`` of every process (a /proc scan)."""
     for entry in Path('/proc').iterdir():
         if not entry.name.isdigit():
             continue
@@ -26,25 +25,18 @@ def descendants_alive(pid_groups):
             fields = (entry / 'stat').read_text().rsplit(')', 1)[1].split()
         except OSError:
             continue
-        state, pgid = fields[0], int(fields[2])
-        if pgid in pid_groups and state != 'Z':
-            alive.append(int(entry.name))
-    return alive
+        yield int(entry.name), fields[0], int(fields[1]), int(fields[2])
+
+
+def descendants_alive(pid_groups):
+    """Return the live processes of the given process groups."""
+    return [pid for pid, state, _, pgid in process_table()
+            if pgid in pid_groups and state != 'Z']
 
 
 def runner_children(runner_pid):
     """Return the process groups of the runner's direct children (one per node)."""
-    groups = set()
-    for entry in Path('/proc').iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            fields = (entry / 'stat').read_text().rsplit(')', 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[1]) == runner_pid:
-            groups.add(int(fields[2]))
-    return groups
+    return {pgid for _, _, ppid, pgid in process_table() if ppid == runner_pid}
 
 
 def start_mission(processes, tmp_path, ros_domain, *extra):
