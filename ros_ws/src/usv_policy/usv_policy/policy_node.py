@@ -255,7 +255,7 @@ class PolicyNode(Node):
     def _take(self, assignment, how):
         vid = self.vessel_id
         self._cmd_pub = self.create_publisher(VesselCommand, graph.command_topic(vid),
-                                              graph.COMMAND_QOS)
+                                              graph.COMMAND_PUBLISHER_QOS)
         self._own_sub = self.create_subscription(VesselState, graph.state_topic(vid),
                                                  self._on_own_state, graph.STATE_QOS)
         self._assignment_sub = self.create_subscription(

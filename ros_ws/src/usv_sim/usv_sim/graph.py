@@ -43,6 +43,12 @@ STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
 COMMAND_QOS = STATE_QOS
+# Policy nodes publish their commands transient local (the simulator still reads them
+# volatile, so it never sees an old one): a recorder whose subscription matches a new
+# policy node only after its first command was sent still receives it from the history.
+COMMAND_PUBLISHER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                                   reliability=ReliabilityPolicy.RELIABLE,
+                                   durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # The manager compares the steps of all vessels' states to detect a silent one; a reader
 # that drops its own backlog (KEEP_LAST 10 while it lags) would see false gaps, so it keeps
 # every sample it has not processed yet (compatible with the publishers' profile).

@@ -156,7 +156,8 @@ class Monitor:
         # Declares every command topic (never published on) so that the recorder subscribes
         # to it before the policy processes exist and gets each vessel's first command.
         self._placeholders = [
-            self.node.create_publisher(VesselCommand, graph.command_topic(v), graph.COMMAND_QOS)
+            self.node.create_publisher(VesselCommand, graph.command_topic(v),
+                                       graph.COMMAND_PUBLISHER_QOS)
             for v in vessel_ids]
         self.recorded_topics = (
             [graph.state_topic(v) for v in vessel_ids]
