@@ -145,7 +145,7 @@ def run_graph(monitor, formation_path, ids, host, mode, steps, controller, durat
         if host == 'fleet':
             policies.append(run.start('usv_policy', 'fleet', '--ros-args', '-p',
                                       f'formation:={formation_path}', '-p',
-                                      f'controller:={controller}', '-p', 'executor:=events'))
+                                      f'controller:={controller}'))
         else:
             for i, vid in enumerate(ids):
                 policies.append(run.start('usv_policy', 'leader' if i == 0 else 'follower',

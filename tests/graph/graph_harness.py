@@ -74,8 +74,8 @@ class Graph:
                 + ros_args({'vessel_id': spec.id, **self.policy_params}))
         return self.policies
 
-    def start_fleet(self, executor='single'):
-        """All vessels' policy nodes in one fleet process."""
+    def start_fleet(self, executor):
+        """All vessels' policy nodes in one fleet process on ``executor``."""
         self.policies['fleet'] = self.processes.start(
             ['ros2', 'run', 'usv_policy', 'fleet']
             + ros_args({'formation': f'params/formations/{self.name}.yaml',
@@ -182,12 +182,23 @@ class Watcher:
         return np.array([record[k] for k in range(steps + 1)])
 
     def last_follower_status(self, vid):
-        """Newest FollowerStatus of follower vid."""
-        for status in reversed(self.formation_status):
-            for follower in status.followers:
-                if follower.id == vid:
-                    return follower
-        raise AssertionError(f'no formation status of {vid}')
+        """Return the FollowerStatus of vid at the newest simulator step seen, or later.
+
+        The watcher reads the formation status behind the latched simulator status (a queue
+        of every sample against the newest one), so it first catches up to that step.
+        """
+        step = self.step
+
+        def newest():
+            for status in reversed(self.formation_status):
+                if status.step < step:
+                    return None
+                for follower in status.followers:
+                    if follower.id == vid:
+                        return follower
+            return None
+        self.spin_until(lambda: newest() is not None)
+        return newest()
 
 
 def call(harness, node, service_type, name, request, timeout=SAFETY):

@@ -39,7 +39,8 @@ def test_case1_lockstep_equals_the_offline_evaluator(launch, watch, controller):
 def test_case1_with_the_fleet_host_equals_the_offline_evaluator(launch, watch):
     graph = launch('case1', GOAL)
     watcher = watch(graph.formation.ids)
-    graph.start_fleet(executor='events')
+    # The other tests run every node on the default EventsExecutor; this one covers the other.
+    graph.start_fleet(executor='single')
     watcher.spin_until(lambda: watcher.done, graph)
     expected = evaluator_states(graph.formation, GOAL, 'classical')
     steps = watcher.step

@@ -141,8 +141,13 @@ def follower_observation(state_n, state_m, side, distance_req, angle_req, format
             (cos_n * offset_x + sin_n * offset_y) / distance_req,
             (-sin_n * offset_x + cos_n * offset_y) / distance_req,
         ]
-    shape = np.broadcast_shapes(*(np.shape(column) for column in columns))
-    return np.stack([np.broadcast_to(column, shape) for column in columns], axis=-1)
+    shapes = {np.shape(column) for column in columns}
+    if len(shapes) > 1:
+        # Broadcasting costs more than the whole observation of one vessel (a policy node's
+        # case), so only mixed shapes pay for it.
+        shape = np.broadcast_shapes(*shapes)
+        columns = [np.broadcast_to(column, shape) for column in columns]
+    return np.stack(columns, axis=-1)
 
 
 def follower_reward(distance_error, angle_error, distance_req, weight_distance=1.0,

@@ -24,7 +24,8 @@ float64 goal_distance
 VesselCounters[] vessels
 
 # Wall-clock latency from the publication of a state to the arrival of the command that
-# answers it, over the whole run [ms]; NaN before the first command.
+# answers it, over the whole run [ms]; NaN before the first command. The percentiles come
+# from a log-spaced histogram and are exact to 0.5 %; the maximum is exact.
 float64 latency_p50_ms
 float64 latency_p99_ms
 float64 latency_max_ms

@@ -7,20 +7,16 @@ r"""``ros2 run usv_policy fleet``: many vessels' policy nodes in one process, on
 
 For large simulated fleets (rclpy composition): one :class:`usv_policy.policy_node.PolicyNode`
 per vessel, each in its vessel's namespace (``/usv3/follower``), all spun by a single
-executor: ``single`` (SingleThreadedExecutor, the default) or ``events``
-(rclpy.experimental.EventsExecutor). The vessels are those of ``formation`` or the ids in
+executor (``executor``: ``events``, the default, or ``single``; see
+:func:`usv_sim.graph.declare_executor`). The vessels are those of ``formation`` or the ids in
 ``vessel_ids`` (optionally with ``follow``, one entry per id, for vessels that join).
 Per-vessel processes (``leader`` / ``follower``) remain the onboard deployment.
 """
 
 import sys
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from usv_formation.formation import FormationError
 from usv_formation.formation import LEADER
 from usv_formation.formation import load_formation
@@ -28,7 +24,6 @@ from usv_policy.follower_node import FollowerNode
 from usv_policy.leader_node import LeaderNode
 from usv_sim import graph
 
-EXECUTORS = ('single', 'events')
 # Settings handed to every hosted policy node (see usv_policy.policy_node).
 _FORWARDED = ('controller', 'models_dir', 'vessels', 'stale_after', 'pair_timeout')
 
@@ -46,9 +41,7 @@ class FleetNode(Node):
                 read_only=True)
         declare('follow', [''], 'Per vessel id: the vessel to follow when it joins (empty: '
                 'it is in the roster already).', read_only=True)
-        declare('executor', 'single', "'single' (SingleThreadedExecutor) or 'events' "
-                '(rclpy.experimental.EventsExecutor).', read_only=True,
-                check=graph.one_of(*EXECUTORS))
+        graph.declare_executor(declare)
         declare('controller', 'ddpg', "'ddpg' or 'classical', for every vessel.",
                 read_only=True)
         declare('models_dir', 'models', 'Models directory, for every vessel.', read_only=True)
@@ -58,7 +51,6 @@ class FleetNode(Node):
                 float_range=(0.001, 60.0))
         params.check_all()
         values = params.values
-        self.executor_kind = values['executor']
         self.vessels = []
         if formation_file:
             try:
@@ -87,49 +79,21 @@ class FleetNode(Node):
                 overrides.append(Parameter('follow', value=follow))
             node_class = LeaderNode if is_leader else FollowerNode
             nodes.append(node_class(namespace=f'/{vid}', parameter_overrides=overrides))
-        self.get_logger().info(f'hosting {len(nodes)} policy nodes on the '
-                               f'{self.executor_kind} executor: {[v[0] for v in self.vessels]}')
+        executor = self.get_parameter('executor').value
+        self.get_logger().info(f'hosting {len(nodes)} policy nodes on the {executor} '
+                               f'executor: {[v[0] for v in self.vessels]}')
         return nodes
 
 
-def _executor(kind):
-    if kind == 'events':
-        from rclpy.experimental import EventsExecutor
-
-        return EventsExecutor()
-    return SingleThreadedExecutor()
+def make_nodes():
+    """Build the fleet node and the policy nodes it hosts, for :func:`usv_sim.graph.run_node`."""
+    fleet = FleetNode()
+    return [fleet, *fleet.make_policy_nodes()]
 
 
 def main(args=None):
-    """Entry point of ``ros2 run usv_policy fleet``; the Jazzy shutdown pattern."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
-    nodes = []
-    code = 0
-    try:
-        fleet = FleetNode()
-        nodes.append(fleet)
-        nodes.extend(fleet.make_policy_nodes())
-        executor = _executor(fleet.executor_kind)
-        for node in nodes:
-            executor.add_node(node)
-        # EventsExecutor.spin() in rclpy 7.1.6 neither served these nodes nor returned on
-        # shutdown here; spin_once in a loop does both, for either executor.
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.2)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except graph.ParameterError as error:
-        print(f'{error}', file=sys.stderr)
-        code = 1
-    except Exception:
-        # A callback interrupted by the shutdown fails on its next publish: not an error.
-        if rclpy.ok():
-            raise
-    finally:
-        for node in nodes:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    """Entry point of ``ros2 run usv_policy fleet``."""
+    return graph.run_node(make_nodes, args)
 
 
 if __name__ == '__main__':

@@ -139,6 +139,8 @@ class PolicyNode(Node):
         declare('goal', Parameter.Type.DOUBLE_ARRAY, 'Leader: goal [x, y] (m) overriding the '
                 "assignment's; unset: the assignment's goal (from /sim/goal).",
                 check=graph.point_or_empty)
+        # Hosted by the fleet, a policy node runs on the fleet's executor instead.
+        graph.declare_executor(declare)
         params.check_all()
         self.params = params
         values = params.values

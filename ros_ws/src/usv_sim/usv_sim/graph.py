@@ -192,6 +192,7 @@ class ValidatedParameters:
     ``checks`` maps a parameter name to ``check(value, values) -> reason or None``, where
     ``values`` holds every parameter's value after the change. A refused set keeps the old
     value and answers with the reason; ``on_change(names)`` runs after an accepted set.
+    ``values`` is updated in place, so a node may keep a reference to it.
     """
 
     def __init__(self, node, on_change=None):
@@ -234,7 +235,7 @@ class ValidatedParameters:
                 return SetParametersResult(
                     successful=False,
                     reason=f'{parameter.name} = {parameter.value!r} refused: {reason}')
-        self.values = values
+        self.values.update(values)
         if self.on_change is not None:
             self.on_change({p.name for p in parameters})
         return SetParametersResult(successful=True)
@@ -288,28 +289,58 @@ def cli_parameter(args, name):
     return None
 
 
-def run_node(make_node, args=None, executor_factory=SingleThreadedExecutor):
-    """Run the node built by ``make_node()``: the Jazzy init/spin/shutdown pattern.
+EXECUTORS = ('events', 'single')
 
-    SIGINT and SIGTERM both shut the context down (rclpy's handlers for both are installed
-    explicitly), which ends the spin with ExternalShutdownException: exit code 0, no
-    traceback. A ParameterError at start is one line on stderr and exit code 1. A node may
-    carry a ``finished`` future (its result is the exit code) to end the spin itself.
+
+def declare_executor(declare):
+    """Declare the read-only ``executor`` parameter of a node that :func:`run_node` spins."""
+    return declare('executor', 'events', "Executor of this process: 'events' "
+                   '(rclpy.experimental.EventsExecutor, callbacks dispatched in C++) or '
+                   "'single' (rclpy's SingleThreadedExecutor, which rebuilds its wait set in "
+                   'Python for every callback and costs several times the CPU).',
+                   read_only=True, check=one_of(*EXECUTORS))
+
+
+def make_executor(kind):
+    """Return a new executor of ``kind`` (one of :data:`EXECUTORS`)."""
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
+def run_node(make_nodes, args=None):
+    """Run the node(s) built by ``make_nodes()`` on one executor: the Jazzy shutdown pattern.
+
+    ``make_nodes`` returns a node or a list of nodes; the first one's ``executor``
+    parameter (:func:`declare_executor`) picks the executor, and a node without one runs on
+    the SingleThreadedExecutor (the formation manager: its join and leave services are
+    coroutines that await the simulator, which the EventsExecutor of rclpy 7.1.6 cannot
+    run). SIGINT and SIGTERM both shut
+    the context down (rclpy's handlers for both are installed explicitly), which ends the
+    spin: exit code 0, no traceback. A ParameterError at start is one line on stderr and
+    exit code 1. The first node may carry a ``finished`` future (its result is the exit
+    code) to end the spin itself.
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
-    node = None
+    nodes = []
     code = 0
     try:
-        node = make_node()
-        executor = executor_factory()
-        executor.add_node(node)
-        finished = getattr(node, 'finished', None)
-        if finished is None:
-            executor.spin()
-        else:
-            executor.spin_until_future_complete(finished)
-            if finished.done():
-                code = finished.result()
+        made = make_nodes()
+        nodes = made if isinstance(made, list) else [made]
+        first = nodes[0]
+        executor = make_executor(first.get_parameter('executor').value
+                                 if first.has_parameter('executor') else 'single')
+        for node in nodes:
+            executor.add_node(node)
+        finished = getattr(first, 'finished', None)
+        # EventsExecutor.spin() in rclpy 7.1.6 does not return on shutdown; spin_once in a
+        # loop ends on shutdown and on ``finished`` with either executor.
+        while rclpy.ok() and not (finished is not None and finished.done()):
+            executor.spin_once(timeout_sec=0.2)
+        if finished is not None and finished.done():
+            code = finished.result()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParameterError as error:
@@ -321,7 +352,7 @@ def run_node(make_node, args=None, executor_factory=SingleThreadedExecutor):
         if rclpy.ok():
             raise
     finally:
-        if node is not None:
+        for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
     return code

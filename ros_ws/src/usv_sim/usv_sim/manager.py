@@ -24,10 +24,13 @@ sample. Rules (docs/node_graph.md):
 """
 
 import math
+import threading
 
 from geometry_msgs.msg import PointStamped
 import numpy as np
-from rclpy.callback_groups import ReentrantCallbackGroup
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import String
 from usv_formation import metrics
@@ -63,6 +66,44 @@ def _angle_check(value, _values=None):
     return None if math.isfinite(value) and 0.0 < value <= 180.0 else 'must be in (0, 180] deg'
 
 
+class SimulatorClient:
+    """The simulator's spawn and remove services, callable from inside the manager's callbacks.
+
+    The clients live on a node of their own (same process and context, so no further DDS
+    participant) spun by a SingleThreadedExecutor on a background thread: a manager callback
+    can then wait for the simulator's answer while the thread delivers it. That keeps join
+    and leave plain functions, which the EventsExecutor the manager runs on requires (it
+    cannot run coroutine callbacks), and the manager's own callbacks on one thread.
+    """
+
+    def __init__(self, timeout):
+        self.timeout = timeout  # callable: the manager's current parameter value
+        self.node = rclpy.create_node('formation_manager_simulator_client')
+        self.spawn = self.node.create_client(SpawnVessel, graph.SPAWN_SERVICE)
+        self.remove = self.node.create_client(RemoveVessel, graph.REMOVE_SERVICE)
+        self._executor = SingleThreadedExecutor()
+        self._executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, name='simulator_client', daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        try:
+            while rclpy.ok():
+                self._executor.spin_once(timeout_sec=0.2)
+        except ExternalShutdownException:
+            pass
+
+    def call(self, client, request):
+        """Return the response of ``client`` to ``request``, or None after the timeout."""
+        return client.call(request, timeout_sec=self.timeout())
+
+    def destroy(self):
+        """Stop the thread and destroy the node."""
+        self._executor.shutdown(timeout_sec=1.0)
+        self._thread.join(timeout=1.0)
+        self.node.destroy_node()
+
+
 class ManagerNode(Node):
     """Keeps the roster of one formation and enforces the plug-and-play rules."""
 
@@ -86,6 +127,10 @@ class ManagerNode(Node):
                 'leader that joins an empty formation with spawn.',
                 check=lambda v, _=None: None if len(v) == 3 and all(map(math.isfinite, v))
                 else 'must be [x, y, heading_deg], finite')
+        declare('simulator_timeout', 5.0, 'Wall seconds to wait for the simulator to answer a '
+                'spawn or remove request; a join whose spawn is not answered is refused.',
+                check=graph.positive, float_range=(0.01, 600.0))
+        graph.declare_executor(declare)
         params.check_all()
         self.params = params.values
 
@@ -101,10 +146,6 @@ class ManagerNode(Node):
         self.lost = set()
         self.leader_lost = False
         self.last_seen = {}
-        # Joiners whose spawn the simulator has not answered yet: in lockstep the graph runs
-        # several samples during that round trip, and a vessel that does not exist yet must
-        # not be declared lost for having no state.
-        self.spawning = set()
         self.latest = {}
         self.newest_step = -1
         self.status_step = -1
@@ -127,16 +168,9 @@ class ManagerNode(Node):
         self.simulator_reports = False
         self.create_subscription(SimStatus, graph.SIM_STATUS_TOPIC, self._on_sim_status,
                                  graph.LATCHED_QOS)
-        # Join and leave await the simulator's answer inside their callbacks; a reentrant group
-        # lets the client's response run meanwhile (no deadlock, no spinning in a callback).
-        group = ReentrantCallbackGroup()
-        self._spawn = self.create_client(SpawnVessel, graph.SPAWN_SERVICE, callback_group=group)
-        self._remove = self.create_client(RemoveVessel, graph.REMOVE_SERVICE,
-                                          callback_group=group)
-        self.create_service(JoinFormation, graph.JOIN_SERVICE, self._on_join,
-                            callback_group=group)
-        self.create_service(LeaveFormation, graph.LEAVE_SERVICE, self._on_leave,
-                            callback_group=group)
+        self.simulator = SimulatorClient(lambda: self.params['simulator_timeout'])
+        self.create_service(JoinFormation, graph.JOIN_SERVICE, self._on_join)
+        self.create_service(LeaveFormation, graph.LEAVE_SERVICE, self._on_leave)
         self.create_service(SetSlot, graph.SET_SLOT_SERVICE, self._on_set_slot)
         self.create_service(SetFormation, graph.SET_FORMATION_SERVICE, self._on_set_formation)
         self._apply(self.formation, 'start')
@@ -256,8 +290,6 @@ class ManagerNode(Node):
             return
         lost_after = self.params['lost_after']
         for vid in self._members():
-            if vid in self.spawning:
-                continue
             silent = self.newest_step - self.last_seen.get(vid, self.newest_step)
             if silent >= lost_after:
                 self._lose(vid, f'no state for {silent} samples')
@@ -282,8 +314,8 @@ class ManagerNode(Node):
         self._alert(f'vessel {vessel_id} lost ({why}); re-attached {moved} to {spec.follow} '
                     f'at step {self.newest_step}')
         self._apply(formation, f'{vessel_id} lost')
-        if self._remove.service_is_ready():
-            self._remove.call_async(RemoveVessel.Request(id=vessel_id))
+        if self.simulator.remove.service_is_ready():
+            self.simulator.remove.call_async(RemoveVessel.Request(id=vessel_id))
 
     # --- services ---------------------------------------------------------------------------
     def _next_free_id(self):
@@ -343,9 +375,9 @@ class ManagerNode(Node):
         except FormationError as error:
             return str(error), None, None
 
-    async def _on_join(self, request, response):
+    def _on_join(self, request, response):
         reason, formation, spec = self._plan_join(request)
-        if not reason and request.spawn and not self._spawn.service_is_ready():
+        if not reason and request.spawn and not self.simulator.spawn.service_is_ready():
             reason = f'the simulator ({graph.SPAWN_SERVICE}) is not available to spawn it'
         if reason:
             response.accepted = False
@@ -353,21 +385,18 @@ class ManagerNode(Node):
             self.get_logger().warning(f'join of {request.id or "(new id)"} refused: {reason}')
             return response
         previous = self.formation
-        # Reserve the id and the slot before awaiting the simulator, so that a concurrent
-        # join sees them taken.
         self.used_ids.add(spec.id)
+        # The simulator places a follower at its slot from the roster, so it goes out first.
         self._apply(formation, f'{spec.id} joins')
         if request.spawn:
-            spawn = self._spawn_request(spec)
-            self.spawning.add(spec.id)
-            try:
-                result = await self._spawn.call_async(spawn)
-            finally:
-                self.spawning.discard(spec.id)
-            if not result.success:
+            result = self.simulator.call(self.simulator.spawn, self._spawn_request(spec))
+            if result is None or not result.success:
                 self._apply(previous, f'{spec.id} could not be spawned')
                 response.accepted = False
-                response.reason = f'the simulator refused to spawn {spec.id}: {result.reason}'
+                response.reason = (
+                    f'the simulator did not answer the spawn of {spec.id} within '
+                    f'{self.simulator.timeout():g} s' if result is None else
+                    f'the simulator refused to spawn {spec.id}: {result.reason}')
                 self.get_logger().warning(response.reason)
                 return response
             self.last_seen[spec.id] = max(self.newest_step, result.state.step)
@@ -389,7 +418,7 @@ class ManagerNode(Node):
         request.has_pose = False
         return request
 
-    async def _on_leave(self, request, response):
+    def _on_leave(self, request, response):
         reason = ''
         if self.formation is None or request.id not in self.formation.ids:
             reason = f'no vessel {request.id!r} in the formation'
@@ -407,10 +436,13 @@ class ManagerNode(Node):
             self.get_logger().warning(f'leave of {request.id!r} refused: {reason}')
             return response
         self._apply(formation, f'{request.id} leaves')
-        if self._remove.service_is_ready():
-            result = await self._remove.call_async(RemoveVessel.Request(id=request.id))
-            if not result.success:
-                self.get_logger().warning(f'simulator: {result.reason}')
+        if self.simulator.remove.service_is_ready():
+            result = self.simulator.call(self.simulator.remove,
+                                         RemoveVessel.Request(id=request.id))
+            if result is None or not result.success:
+                self.get_logger().warning(
+                    f'simulator: {"no answer" if result is None else result.reason} to the '
+                    f'removal of {request.id}')
         response.accepted = True
         return response
 
@@ -465,6 +497,11 @@ class ManagerNode(Node):
         self._apply(formation, f'new formation {formation.name!r}')
         response.accepted = True
         return response
+
+    def destroy_node(self):
+        """Stop the simulator client's thread too."""
+        self.simulator.destroy()
+        return super().destroy_node()
 
 
 def main(args=None):

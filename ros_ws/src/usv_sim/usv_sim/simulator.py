@@ -42,6 +42,7 @@ from usv_formation_msgs.msg import VesselCounters
 from usv_formation_msgs.srv import RemoveVessel
 from usv_formation_msgs.srv import SpawnVessel
 from usv_sim import graph
+from usv_sim.latency import LatencyHistogram
 
 MODES = ('lockstep', 'realtime')
 # How often the lockstep wait and the realtime start are checked (wall s).
@@ -105,6 +106,7 @@ class SimulatorNode(Node):
         declare('spawn_clearance', 10.0, 'A vessel spawned at its slot is moved outwards '
                 'until it is at least this far (m) from every other vessel.',
                 check=graph.positive, float_range=(0.0, 1000.0))
+        graph.declare_executor(declare)
         params.check_all()
         self.params = params
         self.mode = params.values['mode']
@@ -130,7 +132,7 @@ class SimulatorNode(Node):
         self.reason = ''
         self.vessels = {}
         self.roster = {}
-        self.latencies = []
+        self.latencies = LatencyHistogram()
         self._missing_logged = frozenset()
         self._step_started = time.monotonic()
         self._last_publish = self._step_started
@@ -291,7 +293,7 @@ class SimulatorNode(Node):
             return
         # The first answer of a vessel includes its start-up; it is not a latency sample.
         if vessel.synced and vessel.published_at is not None:
-            self.latencies.append((time.monotonic() - vessel.published_at) * 1e3)
+            self.latencies.add((time.monotonic() - vessel.published_at) * 1e3)
         vessel.pending = (msg.acceleration, msg.turn_rate, msg.safe_fallback)
         vessel.synced = True
         self._maybe_advance()
@@ -424,12 +426,10 @@ class SimulatorNode(Node):
                         vessels=[v.counters for v in self.vessels.values()])
         msg.header.stamp = graph.sim_time(self.step, self.limits.sample_time)
         msg.header.frame_id = 'map'
-        if self.latencies:
-            p50, p99 = np.percentile(self.latencies, [50.0, 99.0])
-            msg.latency_p50_ms, msg.latency_p99_ms = float(p50), float(p99)
-            msg.latency_max_ms = float(max(self.latencies))
-        else:
-            msg.latency_p50_ms = msg.latency_p99_ms = msg.latency_max_ms = math.nan
+        latencies = self.latencies
+        msg.latency_p50_ms = latencies.percentile(50.0)
+        msg.latency_p99_ms = latencies.percentile(99.0)
+        msg.latency_max_ms = latencies.maximum if latencies.count else math.nan
         return msg
 
     def _log_summary(self):
