@@ -6,7 +6,7 @@
 seed: 1
 formation: params/formations/training.yaml  # PAPER: the Table II triangle
 vessels: params/vessels.yaml                       # Table II limits (see that file)
-total_steps: 25000         # batched env steps (x num_envs formations each)
+total_steps: 50000         # batched env steps (x num_envs formations each)
 
 # Table I (PAPER)
 actor_lr: 1.0e-4
@@ -40,6 +40,9 @@ start_jitter_fraction: 0.0  # share of episodes with followers moved off the Tab
 start_jitter_m: 20.0        # ... uniformly within this radius (paper: 0)
 start_heading_jitter_deg: 30.0  # ... and heading (paper: 0)
 start_speed_jitter: 2.0     # ... and speed, m/s (paper: 0)
+slot_fraction: 0.0          # share of episodes whose followers get random slots (paper: 0)
+slot_distance_range: [25.0, 50.0]    # ... required distance drawn from, m
+slot_angle_deg_range: [120.0, 165.0]  # ... required formation angle drawn from, deg
 learning_starts: 1000      # transitions per role before the first update
 hidden_matmul: bfloat16    # 400x300 products in bfloat16 (AMX); parameters stay float32
 

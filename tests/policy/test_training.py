@@ -44,6 +44,28 @@ def test_config_overrides_and_unknown_keys(tmp_path):
         raise AssertionError('unknown option accepted')
 
 
+def test_slot_option_draws_new_slots_that_the_rewards_use():
+    from usv_formation.formation import load_formation
+
+    config = train.TrainConfig.from_yaml(None, ['num_envs=64', 'slot_fraction=0.5'])
+    formation = load_formation(os.path.join(ROOT, config.formation))
+    envs = train.TrainingFormation(config, formation, LIMITS, np.random.default_rng(5))
+    envs.reset()
+    changed = ~np.isclose(envs.env.distance, envs.paper_distance).all(axis=1)
+    assert 16 < changed.sum() < 48
+    low, high = config.slot_distance_range
+    assert ((envs.env.distance[changed] >= low) & (envs.env.distance[changed] <= high)).all()
+    degrees = np.degrees(envs.env.angle[changed])
+    assert ((degrees >= 120.0) & (degrees <= 165.0)).all()
+    np.testing.assert_allclose(envs.env.distance[~changed], envs.paper_distance[None].repeat(
+        (~changed).sum(), 0))
+    hold = np.zeros((64, len(formation.vessels)))
+    transition = envs.step(hold, hold)
+    # Same start, other slots: the distance errors (so the rewards) differ exactly there.
+    paper = np.isclose(transition.distance_error, transition.distance_error[~changed][0])
+    assert paper[~changed].all() and not paper[changed].all(axis=1).any()
+
+
 def test_smoke_train_exports_working_torchscript(tmp_path):
     out = tmp_path / 'models'
     paths = train.run([

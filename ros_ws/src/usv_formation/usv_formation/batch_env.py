@@ -6,6 +6,9 @@ starts from the formation's initial state, terminates when the leader is within 
 tolerance and is truncated after ``max_steps`` samples. Terminated and truncated are kept
 apart so the trainer can bootstrap on truncation. Copies that end are reset in the same
 call; the observation they ended with is returned as ``final_observation``.
+
+Every copy has its own required distance and angle per follower (``distance`` and ``angle``,
+``(K, F)``, initially the formation's): a trainer may give a copy new slots when it resets.
 """
 
 from dataclasses import dataclass
@@ -97,8 +100,8 @@ class BatchFormationEnv:
         self._followers = self.topology.follower_index
         self._followed = self.topology.followed[self._followers]
         self._side = self.topology.side[self._followers]
-        self._distance = self.topology.distance[self._followers]
-        self._angle = self.topology.angle[self._followers]
+        self.distance = np.repeat(self.topology.distance[self._followers][None], num_envs, 0)
+        self.angle = np.repeat(self.topology.angle[self._followers][None], num_envs, 0)
         self._start = formation.initial_state()
         self._rng = np.random.default_rng(seed)
         self.state = np.repeat(self._start[None], num_envs, axis=0)
@@ -131,8 +134,8 @@ class BatchFormationEnv:
     def _observe(self, state, goal):
         leader = mdp.leader_observation(state[:, 0], goal[:, 0], goal[:, 1])
         followers = mdp.follower_observation(
-            state[:, self._followers], state[:, self._followed], self._side, self._distance,
-            self._angle, self.limits.formation_speed, self.episode.follower_layout)
+            state[:, self._followers], state[:, self._followed], self._side, self.distance,
+            self.angle, self.limits.formation_speed, self.episode.follower_layout)
         return Observation(leader, followers)
 
     def step(self, accel, turn_rate):
@@ -154,8 +157,8 @@ class BatchFormationEnv:
             episode.leader_weight)
         _, _, distance_error, angle_error = mdp.follower_errors(
             self.state[:, self._followers], self.state[:, self._followed], self._side,
-            self._distance, self._angle)
-        follower_reward = mdp.follower_reward(distance_error, angle_error, self._distance,
+            self.distance, self.angle)
+        follower_reward = mdp.follower_reward(distance_error, angle_error, self.distance,
                                               episode.distance_weight, episode.angle_weight)
         truncated = ~reached & (self.steps >= episode.max_steps)
         final_observation = self.observe()

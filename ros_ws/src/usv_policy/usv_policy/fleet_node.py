@@ -3,7 +3,7 @@ r"""``ros2 run usv_policy fleet``: many vessels' policy nodes in one process, on
 ::
 
     ros2 run usv_policy fleet --ros-args -p formation:=params/formations/case3.yaml \\
-        -p controller:=classical -p executor:=events
+        -p controller:=classical
 
 For large simulated fleets (rclpy composition): one :class:`usv_policy.policy_node.PolicyNode`
 per vessel, each in its vessel's namespace (``/usv3/follower``), all spun by a single

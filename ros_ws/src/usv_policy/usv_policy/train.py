@@ -79,6 +79,12 @@ class TrainConfig:
             ``start_jitter_fraction`` of the episodes starts with each follower moved
             uniformly within this radius / heading / speed of its Table II start
             (paper: 0, always the Table II start).
+        slot_fraction, slot_distance_range, slot_angle_deg_range: a fraction
+            ``slot_fraction`` of the episodes gives each follower a required distance and
+            angle drawn uniformly from these ranges instead of Table II's 42.43 m and
+            135 deg, starting from the Table II positions, so off its slot (paper: 0).
+            Added vessels fly other shapes (30 m and 150 deg in Tables III to V) and start
+            away from them.
         learning_starts: transitions per role collected before the first update.
         hidden_matmul: ``'bfloat16'`` runs the 400 x 300 products in bfloat16 (AMX on
             this CPU), parameters and the other layers stay float32 (paper: float32).
@@ -118,6 +124,9 @@ class TrainConfig:
     start_jitter_m: float = 0.0
     start_heading_jitter_deg: float = 0.0
     start_speed_jitter: float = 0.0
+    slot_fraction: float = 0.0
+    slot_distance_range: list = field(default_factory=lambda: [25.0, 50.0])
+    slot_angle_deg_range: list = field(default_factory=lambda: [120.0, 165.0])
     learning_starts: int = 1000
     hidden_matmul: str = 'float32'
     run_name: str = ''
@@ -308,7 +317,8 @@ class TrainingFormation:
     Wraps :class:`usv_formation.batch_env.BatchFormationEnv` (whose auto-reset puts every
     ended copy back at the formation's start) and, for a fraction of the new episodes,
     moves the followers' start states (option ``start_jitter_*``). Only the env's public
-    ``state`` and ``observe()`` are used, so the MDP is the core's own.
+    ``state``, ``distance``, ``angle`` and ``observe()`` are used, so the MDP is the core's
+    own. Option ``slot_*`` gives the followers of a fraction of the new episodes new slots.
     """
 
     def __init__(self, config, formation, limits, rng):
@@ -325,6 +335,8 @@ class TrainingFormation:
         self.follower_role = np.where(side > 0, LEFT, RIGHT)
         self.bounds = kinematics.action_bounds(topology.is_leader, limits)
         self.num_vessels = len(formation.vessels)
+        self.paper_distance = self.env.distance[0].copy()
+        self.paper_angle = self.env.angle[0].copy()
 
     def _jitter(self, mask):
         """Move the followers' start of the copies in ``mask`` (option ``start_jitter_*``)."""
@@ -348,18 +360,36 @@ class TrainingFormation:
         rows = np.flatnonzero(chosen)
         self.env.state[rows[:, None], self.followers[None, :]] = state
 
+    def _new_slots(self, mask):
+        """Draw the slots of the copies in ``mask`` (option ``slot_*``)."""
+        config = self.config
+        if config.slot_fraction <= 0.0:
+            return
+        rows = np.flatnonzero(mask)
+        self.env.distance[rows] = self.paper_distance
+        self.env.angle[rows] = self.paper_angle
+        rows = rows[self.rng.random(len(rows)) < config.slot_fraction]
+        shape = (len(rows), len(self.followers))
+        self.env.distance[rows] = self.rng.uniform(*config.slot_distance_range, shape)
+        self.env.angle[rows] = np.radians(self.rng.uniform(*config.slot_angle_deg_range, shape))
+
+    def _randomize(self, mask):
+        self._new_slots(mask)
+        self._jitter(mask)
+
     def reset(self):
         """Reset every copy; return the observation."""
         self.env.reset()
-        self._jitter(np.ones(self.config.num_envs, dtype=bool))
+        self._randomize(np.ones(self.config.num_envs, dtype=bool))
         return self.env.observe()
 
     def step(self, accel, turn_rate):
         """Step, then re-randomise the starts of the copies that were reset."""
         transition = self.env.step(accel, turn_rate)
         done = transition.terminated | transition.truncated
-        if done.any() and self.config.start_jitter_fraction > 0.0:
-            self._jitter(done)
+        if done.any() and (self.config.start_jitter_fraction > 0.0
+                           or self.config.slot_fraction > 0.0):
+            self._randomize(done)
             transition.observation = self.env.observe()
         return transition
 
