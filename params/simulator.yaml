@@ -13,3 +13,4 @@ simulator:
     goal_tolerance: 5.0            # m; the run ends when the leader is this close to the goal
     lost_after: 3                  # samples without a command -> vessel lost
     spawn_clearance: 10.0          # m; a spawned vessel keeps this far from the others
+    executor: events               # events (EventsExecutor) | single (SingleThreadedExecutor)

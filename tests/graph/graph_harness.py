@@ -220,6 +220,16 @@ def set_parameter(harness, node, target, name, value):
     return call(harness, node, SetParameters, f'{target}/set_parameters', request).results[0]
 
 
+def get_parameters(harness, node, target, names):
+    """``ros2 param get``: the values of target's parameters ``names``, in order."""
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.parameter import parameter_value_to_python
+
+    response = call(harness, node, GetParameters, f'{target}/get_parameters',
+                    GetParameters.Request(names=list(names)))
+    return [parameter_value_to_python(value) for value in response.values]
+
+
 def evaluator_states(formation_spec, goal, controller, max_steps=300):
     """Return the offline evaluator's trajectory for the same formation, goal and models."""
     from usv_formation import classical
