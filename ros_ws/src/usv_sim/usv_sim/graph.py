@@ -314,10 +314,7 @@ def run_node(make_nodes, args=None):
     """Run the node(s) built by ``make_nodes()`` on one executor: the Jazzy shutdown pattern.
 
     ``make_nodes`` returns a node or a list of nodes; the first one's ``executor``
-    parameter (:func:`declare_executor`) picks the executor, and a node without one runs on
-    the SingleThreadedExecutor (the formation manager: its join and leave services are
-    coroutines that await the simulator, which the EventsExecutor of rclpy 7.1.6 cannot
-    run). SIGINT and SIGTERM both shut
+    parameter (:func:`declare_executor`) picks the executor. SIGINT and SIGTERM both shut
     the context down (rclpy's handlers for both are installed explicitly), which ends the
     spin: exit code 0, no traceback. A ParameterError at start is one line on stderr and
     exit code 1. The first node may carry a ``finished`` future (its result is the exit
@@ -330,8 +327,7 @@ def run_node(make_nodes, args=None):
         made = make_nodes()
         nodes = made if isinstance(made, list) else [made]
         first = nodes[0]
-        executor = make_executor(first.get_parameter('executor').value
-                                 if first.has_parameter('executor') else 'single')
+        executor = make_executor(first.get_parameter('executor').value)
         for node in nodes:
             executor.add_node(node)
         finished = getattr(first, 'finished', None)
