@@ -15,7 +15,7 @@ which keeps node and parameter service names unique per vessel. See
 import sys
 
 from usv_policy.policy_node import PolicyNode
-from usv_sim import graph
+from usv_policy.policy_node import run_policy_node
 
 
 class FollowerNode(PolicyNode):
@@ -27,9 +27,7 @@ class FollowerNode(PolicyNode):
 
 def main(args=None):
     """Entry point of ``ros2 run usv_policy follower``."""
-    vessel_id = graph.cli_parameter(args, 'vessel_id')
-    namespace = f'/{vessel_id}' if vessel_id and not graph.vessel_id_error(vessel_id) else None
-    return graph.run_node(lambda: FollowerNode(namespace=namespace), args)
+    return run_policy_node(FollowerNode, args)
 
 
 if __name__ == '__main__':

@@ -11,7 +11,7 @@ lacks) it joins an empty formation as its leader. See :mod:`usv_policy.policy_no
 import sys
 
 from usv_policy.policy_node import PolicyNode
-from usv_sim import graph
+from usv_policy.policy_node import run_policy_node
 
 
 class LeaderNode(PolicyNode):
@@ -25,9 +25,7 @@ class LeaderNode(PolicyNode):
 
 def main(args=None):
     """Entry point of ``ros2 run usv_policy leader``."""
-    vessel_id = graph.cli_parameter(args, 'vessel_id')
-    namespace = f'/{vessel_id}' if vessel_id and not graph.vessel_id_error(vessel_id) else None
-    return graph.run_node(lambda: LeaderNode(namespace=namespace), args)
+    return run_policy_node(LeaderNode, args)
 
 
 if __name__ == '__main__':

@@ -397,3 +397,14 @@ class PolicyNode(Node):
         for store in (self.own, self.followed):
             for old in [s for s in store if s < step - 1]:
                 del store[old]
+
+
+def run_policy_node(node_class, args=None):
+    """Run ``node_class`` in the namespace of ``-p vessel_id:=...``, if one is given.
+
+    The id is read from the command line before the node exists: the namespace keeps node
+    and parameter service names unique per vessel.
+    """
+    vessel_id = graph.cli_parameter(args, 'vessel_id')
+    namespace = f'/{vessel_id}' if vessel_id and not graph.vessel_id_error(vessel_id) else None
+    return graph.run_node(lambda: node_class(namespace=namespace), args)
