@@ -13,6 +13,7 @@
 2. Realtime mode at rate_factor 1.0 with case3 for --duration seconds: the simulator's
    state-publication -> command-arrival latency (p50, p99, max) and the missing commands.
 3. Resident memory (VmRSS) of every per-vessel process.
+4. CPU time per sample of the simulator, the manager and the policy processes (every run).
 """
 
 import argparse
@@ -83,6 +84,13 @@ def rss_mb(pid):
     return float('nan')
 
 
+def cpu_seconds(pid):
+    """User plus system CPU time of a process so far, in seconds."""
+    with open(f'/proc/{pid}/stat', encoding='ascii') as stream:
+        fields = stream.read().rpartition(')')[2].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
 class Monitor:
     """The benchmark's own node: the newest /sim/status and when each step was seen."""
 
@@ -129,7 +137,12 @@ def wait_started(process, text, timeout=60.0):
 
 
 def run_graph(monitor, formation_path, ids, host, mode, steps, controller, duration=None):
-    """One run; returns (status, steps per second, rss of the policy processes)."""
+    """One run; returns (status, steps per second, rss of the policy processes, CPU).
+
+    CPU is the milliseconds of CPU time per sample of the simulator, the manager and the
+    policy processes together, between sample 10 and the end: unlike the rate it does not
+    depend on what else the machine runs, so it shows where a step's cost goes.
+    """
     monitor.reset()
     run = Run()
     try:
@@ -152,12 +165,21 @@ def run_graph(monitor, formation_path, ids, host, mode, steps, controller, durat
                                           '--ros-args', '-p', f'vessel_id:={vid}', '-p',
                                           f'controller:={controller}'))
         timeout = (duration or 0) * 1.5 + 600.0
-        monitor.spin_until(lambda: monitor.status is not None and monitor.status.done, timeout)
+        groups = {'simulator': [sim], 'manager': [manager], 'policies': policies}
+        monitor.spin_until(lambda: monitor.status is not None and monitor.status.step >= 10,
+                           timeout)
+        cpu_start = {name: sum(cpu_seconds(p.pid) for p in group)
+                     for name, group in groups.items()}
+        step_start = monitor.status.step
+        monitor.spin_until(lambda: monitor.status.done, timeout)
         memory = [rss_mb(p.pid) for p in policies]
+        samples = max(monitor.status.step - step_start, 1)
+        cpu = {name: round(1e3 * (sum(cpu_seconds(p.pid) for p in group) - cpu_start[name])
+                           / samples, 3) for name, group in groups.items()}
         seen = monitor.seen
         first = min(k for k in seen if k >= 10)
         rate = (monitor.status.step - first) / max(seen[monitor.status.step] - seen[first], 1e-9)
-        return monitor.status, rate, memory
+        return monitor.status, rate, memory, cpu
     finally:
         run.stop()
 
@@ -193,27 +215,29 @@ def main():
         runs.append((ROOT / name, [vessel['id'] for vessel in vessels]))
     for path, ids in runs:
         for host in ('processes', 'fleet'):
-            status, rate, memory = run_graph(monitor, path, ids, host, 'lockstep', args.steps,
-                                             args.controller)
+            status, rate, memory, cpu = run_graph(monitor, path, ids, host, 'lockstep',
+                                                  args.steps, args.controller)
             missing = sum(c.missing for c in status.vessels)
             entry = {'formation': path.stem, 'vessels': len(ids), 'host': host,
                      'steps': status.step,
                      'steps_per_s': round(rate, 1), 'missing': missing,
-                     'rss_mb_per_process': [round(m, 1) for m in memory]}
+                     'rss_mb_per_process': [round(m, 1) for m in memory],
+                     'cpu_ms_per_step': cpu}
             result['lockstep'].append(entry)
             print(json.dumps(entry), flush=True)
     if args.duration > 0:
         case3 = ROOT / 'params' / 'formations' / 'case3.yaml'
         steps = int(args.duration)
-        status, _, memory = run_graph(monitor, case3, [f'usv{i}' for i in range(6)], 'processes',
-                                      'realtime', steps, args.controller, args.duration)
+        status, _, memory, cpu = run_graph(monitor, case3, [f'usv{i}' for i in range(6)],
+                                           'processes', 'realtime', steps, args.controller,
+                                           args.duration)
         result['realtime'] = {
             'formation': 'case3', 'rate_factor': 1.0, 'duration_s': args.duration,
             'steps': status.step, 'latency_p50_ms': status.latency_p50_ms,
             'latency_p99_ms': status.latency_p99_ms, 'latency_max_ms': status.latency_max_ms,
             'missed_steps': sum(c.missing for c in status.vessels),
             'rejected': sum(c.rejected_step + c.rejected_nonfinite for c in status.vessels),
-            'rss_mb_per_process': [round(m, 1) for m in memory]}
+            'rss_mb_per_process': [round(m, 1) for m in memory], 'cpu_ms_per_step': cpu}
         print(json.dumps(result['realtime']), flush=True)
     result['machine']['load_average_end'] = os.getloadavg()
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

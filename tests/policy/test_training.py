@@ -5,6 +5,7 @@ import math
 import os
 
 import numpy as np
+import pytest
 import torch
 from usv_formation import kinematics
 from usv_policy import evaluate, train
@@ -91,6 +92,24 @@ def test_smoke_train_exports_working_torchscript(tmp_path):
     resumed = train.run(['--resume', str(tmp_path / 'ck' / 'smoke' / 'latest.pt'),
                          '--set', f'export_dir={tmp_path / "again"}'])
     assert os.path.isfile(resumed['left'])
+    # A curriculum stage on another formation starts from the checkpoint's networks: with
+    # no update before its end, it exports the very actors it was given.
+    checkpoint = tmp_path / 'ck' / 'smoke' / 'latest.pt'
+    stage = [
+        '--config', os.path.join(ROOT, 'params', 'training.yaml'),
+        '--set', f'formation={os.path.join(ROOT, "params", "formations", "training_deep.yaml")}',
+        '--set', f'vessels={os.path.join(ROOT, "params", "vessels.yaml")}',
+        '--set', 'num_envs=2', '--set', 'total_steps=20', '--set', 'learning_starts=1000',
+        '--set', 'hidden=[32, 32]', '--set', f'checkpoint_dir={tmp_path / "ck"}',
+        '--set', 'run_name=stage2', '--set', f'export_dir={tmp_path / "stage2"}',
+        '--set', 'threads=1', '--set', f'init_from={checkpoint}']
+    train.run(stage)
+    source = torch.load(checkpoint, weights_only=False)['actor']
+    staged = torch.load(tmp_path / 'ck' / 'stage2' / 'latest.pt', weights_only=False)['actor']
+    for key, value in source.items():
+        assert torch.equal(value, staged[key]), key
+    with pytest.raises(ValueError, match=r'init_from .*hidden = \[32, 32\].*\[16, 16\]'):
+        train.run(stage + ['--set', 'hidden=[16, 16]'])
 
 
 def test_export_matches_the_trained_ensemble(tmp_path):

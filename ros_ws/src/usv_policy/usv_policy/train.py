@@ -85,6 +85,10 @@ class TrainConfig:
             135 deg, starting from the Table II positions, so off its slot (paper: 0).
             Added vessels fly other shapes (30 m and 150 deg in Tables III to V) and start
             away from them.
+        init_from: path of a checkpoint whose actors, critics and target networks start
+            this run instead of a fresh initialisation (paper: ''), for a second curriculum
+            stage on another formation; its replay memory, optimiser state and step count
+            are not taken, so this run's schedules start over.
         learning_starts: transitions per role collected before the first update.
         hidden_matmul: ``'bfloat16'`` runs the 400 x 300 products in bfloat16 (AMX on
             this CPU), parameters and the other layers stay float32 (paper: float32).
@@ -127,6 +131,7 @@ class TrainConfig:
     slot_fraction: float = 0.0
     slot_distance_range: list = field(default_factory=lambda: [25.0, 50.0])
     slot_angle_deg_range: list = field(default_factory=lambda: [120.0, 165.0])
+    init_from: str = ''
     learning_starts: int = 1000
     hidden_matmul: str = 'float32'
     run_name: str = ''
@@ -548,6 +553,10 @@ def run(argv=None):
     noise = OrnsteinUhlenbeck((config.num_envs, num_vessels, 2), config.ou_mu,
                               config.ou_theta, config.ou_sigma, rng)
 
+    if config.init_from and checkpoint is None:
+        load_networks(config, (actor, critic, actor_target, critic_target))
+        print(f'networks initialised from {config.init_from}', flush=True)
+
     start_step, episodes, elapsed_before = 0, [], 0.0
     if checkpoint is not None:
         for module, key in ((actor, 'actor'), (critic, 'critic'), (actor_target, 'actor_target'),
@@ -702,6 +711,25 @@ def run(argv=None):
                           config.export_dir, extra)
     print(f'done in {wall:.0f} s; exported {", ".join(paths.values())}', flush=True)
     return paths
+
+
+def load_networks(config, networks):
+    """Load ``(actor, critic, actor_target, critic_target)`` from ``config.init_from``.
+
+    Raises:
+        ValueError: naming the checkpoint and the field when its networks were trained on
+            another observation layout, input gain or network size than ``config``.
+    """
+    try:
+        source = torch.load(config.init_from, weights_only=False)
+    except (OSError, RuntimeError, EOFError) as error:
+        raise ValueError(f'init_from {config.init_from!r}: cannot load ({error})') from None
+    for key in ('follower_layout', 'obs_scale', 'hidden', 'vessels'):
+        if source['config'][key] != getattr(config, key):
+            raise ValueError(f'init_from {config.init_from!r}: trained with {key} = '
+                             f'{source["config"][key]!r}, this run has {getattr(config, key)!r}')
+    for module, key in zip(networks, ('actor', 'critic', 'actor_target', 'critic_target')):
+        module.load_state_dict(source[key])
 
 
 def actor_forward_role(actor, role, x):
