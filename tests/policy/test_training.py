@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 from usv_formation import kinematics
-from usv_policy import evaluate, train
+from usv_policy import evaluate, report, train
 from usv_policy.actor import load_actors
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -108,6 +108,15 @@ def test_smoke_train_exports_working_torchscript(tmp_path):
     staged = torch.load(tmp_path / 'ck' / 'stage2' / 'latest.pt', weights_only=False)['actor']
     for key, value in source.items():
         assert torch.equal(value, staged[key]), key
+    # Learning with the leader frozen moves the followers' actors and not the leader's.
+    train.run(stage + ['--set', 'learning_starts=32', '--set', 'batch_size=32',
+                       '--set', 'run_name=frozen', '--set', 'frozen_roles=[leader]'])
+    frozen = torch.load(tmp_path / 'ck' / 'frozen' / 'latest.pt', weights_only=False)['actor']
+    for key, value in source.items():
+        assert torch.equal(value[0], frozen[key][0]), key
+    assert not all(torch.equal(value[1:], frozen[key][1:]) for key, value in source.items())
+    with pytest.raises(ValueError, match=r"frozen_roles: unknown role\(s\) \['boss'\]"):
+        train.run(stage + ['--set', 'frozen_roles=[boss]'])
     with pytest.raises(ValueError, match=r'init_from .*hidden = \[32, 32\].*\[16, 16\]'):
         train.run(stage + ['--set', 'hidden=[16, 16]'])
 
@@ -156,3 +165,18 @@ def test_evaluator_json_schema(tmp_path):
                                  'settle_step'}
         assert follower['settle_step'] is None or isinstance(follower['settle_step'], int)
     assert len(list((tmp_path / 'plots').glob('*.png'))) == 2
+
+
+def test_report_writes_the_three_figures_per_prefix(tmp_path):
+    rng = np.random.default_rng(3)
+    for run, followers in (('triangle', 2), ('deep', 6)):
+        os.makedirs(tmp_path / run)
+        episodes = rng.uniform(0.1, 5.0, size=(40, 3 + 3 * followers))
+        np.save(tmp_path / run / 'episodes.npy', episodes)
+    written = report.plot_runs([str(tmp_path / 'triangle')], str(tmp_path / 'out'), window=5)
+    staged = report.plot_runs([str(tmp_path / 'deep')], str(tmp_path / 'out'), window=5,
+                              prefix='stage2')
+    names = sorted(os.path.basename(path) for path in written + staged)
+    assert names == sorted(f'{prefix}_{kind}.png' for prefix in ('training', 'stage2')
+                           for kind in ('steps', 'rewards', 'errors'))
+    assert all(os.path.getsize(path) > 1000 for path in written + staged)

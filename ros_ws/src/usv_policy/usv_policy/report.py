@@ -3,11 +3,14 @@ r"""Fig. 10 style training curves over several seeds, from the trainer's ``episo
 ::
 
     python -m usv_policy.report checkpoints/ship-seed1 checkpoints/ship-seed2 ... \\
-        --out models --names usv0 usv1 usv2
+        --out models
+    python -m usv_policy.report checkpoints/deep-seed1 ... --out models --prefix stage2
 
 Each run directory holds ``episodes.npy`` with one row per finished episode: steps, goal
 reached, the leader's return, every follower's return, mean |distance error| (m) and mean
-|angle error| (deg). Curves are smoothed with a moving average and drawn per seed.
+|angle error| (deg). Curves are smoothed with a moving average and drawn per seed. The
+figures are ``<prefix>_steps.png``, ``<prefix>_rewards.png`` and ``<prefix>_errors.png``, so a
+curriculum stage on another formation (other followers) gets its own set.
 """
 
 import argparse
@@ -24,8 +27,8 @@ def smooth(values, window):
     return (cumulative[index] - cumulative[start]) / (index - start)
 
 
-def plot_runs(run_dirs, out_dir, window=50):
-    """Write ``training_steps.png``, ``training_rewards.png`` and ``training_errors.png``."""
+def plot_runs(run_dirs, out_dir, window=50, prefix='training'):
+    """Write ``<prefix>_steps.png``, ``<prefix>_rewards.png`` and ``<prefix>_errors.png``."""
     import matplotlib
 
     matplotlib.use('Agg')
@@ -54,12 +57,12 @@ def plot_runs(run_dirs, out_dir, window=50):
         plt.close(fig)
         written.append(path)
 
-    figure('training_steps.png', [(0, 'steps per episode')],
+    figure(f'{prefix}_steps.png', [(0, 'steps per episode')],
            f'(a) steps per episode (moving average of {window})')
-    figure('training_rewards.png',
+    figure(f'{prefix}_rewards.png',
            [(2 + i, f'cumulative reward {names[i]}') for i in range(followers + 1)],
            '(b)-(d) cumulative reward per episode', rows=1 if followers < 3 else 2)
-    figure('training_errors.png',
+    figure(f'{prefix}_errors.png',
            [(3 + followers + i, f'mean |distance error| {names[i + 1]} (m)')
             for i in range(followers)]
            + [(3 + 2 * followers + i, f'mean |angle error| {names[i + 1]} (deg)')
@@ -74,8 +77,9 @@ def main(argv=None):
     parser.add_argument('runs', nargs='+', help='run directories with episodes.npy')
     parser.add_argument('--out', default='models')
     parser.add_argument('--window', type=int, default=50)
+    parser.add_argument('--prefix', default='training', help='file name prefix of the figures')
     args = parser.parse_args(argv)
-    for path in plot_runs(args.runs, args.out, args.window):
+    for path in plot_runs(args.runs, args.out, args.window, args.prefix):
         print(path)
     return 0
 

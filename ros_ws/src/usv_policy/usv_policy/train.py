@@ -89,6 +89,9 @@ class TrainConfig:
             this run instead of a fresh initialisation (paper: ''), for a second curriculum
             stage on another formation; its replay memory, optimiser state and step count
             are not taken, so this run's schedules start over.
+        frozen_roles: roles (``'leader'``, ``'left'``, ``'right'``) whose actor and critic
+            get no gradient in this run (paper: none): a curriculum stage that teaches the
+            followers a new formation keeps the leader it was given, which still explores.
         learning_starts: transitions per role collected before the first update.
         hidden_matmul: ``'bfloat16'`` runs the 400 x 300 products in bfloat16 (AMX on
             this CPU), parameters and the other layers stay float32 (paper: float32).
@@ -132,6 +135,7 @@ class TrainConfig:
     slot_distance_range: list = field(default_factory=lambda: [25.0, 50.0])
     slot_angle_deg_range: list = field(default_factory=lambda: [120.0, 165.0])
     init_from: str = ''
+    frozen_roles: list = field(default_factory=list)
     learning_starts: int = 1000
     hidden_matmul: str = 'float32'
     run_name: str = ''
@@ -548,6 +552,12 @@ def run(argv=None):
     critic_optimizer = torch.optim.Adam(critic.parameters(), lr=config.critic_lr, fused=True)
     online = list(actor.parameters()) + list(critic.parameters())
     target = list(actor_target.parameters()) + list(critic_target.parameters())
+    unknown = sorted(set(config.frozen_roles) - set(ROLES))
+    if unknown:
+        raise ValueError(f'frozen_roles: unknown role(s) {unknown}; roles are {list(ROLES)}')
+    # A zero loss weight gives a role zero gradients, so Adam (whose moments start at 0)
+    # leaves its parameters exactly as they are.
+    role_weight = torch.tensor([0.0 if role in config.frozen_roles else 1.0 for role in ROLES])
     buffer = ReplayBuffer(config.buffer_size, obs_size)
     num_vessels = envs.num_vessels
     noise = OrnsteinUhlenbeck((config.num_envs, num_vessels, 2), config.ou_mu,
@@ -682,11 +692,12 @@ def run(argv=None):
                 with torch.no_grad():
                     next_q = critic_target(next_obs, actor_target(next_obs))
                     q_target = rew + config.gamma * (1.0 - term) * next_q
-                critic_loss = (critic(obs, act) - q_target).pow(2).mean(dim=(1, 2)).sum()
+                critic_loss = ((critic(obs, act) - q_target).pow(2).mean(dim=(1, 2))
+                               * role_weight).sum()
                 critic_optimizer.zero_grad(set_to_none=True)
                 critic_loss.backward()
                 critic_optimizer.step()
-                actor_loss = -critic(obs, actor(obs)).mean(dim=(1, 2)).sum()
+                actor_loss = -(critic(obs, actor(obs)).mean(dim=(1, 2)) * role_weight).sum()
                 actor_optimizer.zero_grad(set_to_none=True)
                 actor_loss.backward()
                 actor_optimizer.step()
