@@ -104,6 +104,9 @@ def test_smoke_train_exports_working_torchscript(tmp_path):
         '--set', 'run_name=stage2', '--set', f'export_dir={tmp_path / "stage2"}',
         '--set', 'threads=1', '--set', f'init_from={checkpoint}']
     train.run(stage)
+    with open(tmp_path / 'stage2' / 'left.json', encoding='utf-8') as stream:
+        lineage = json.load(stream)['initialised_from']
+    assert (lineage['run_name'], lineage['step']) == ('smoke', 300)
     source = torch.load(checkpoint, weights_only=False)['actor']
     staged = torch.load(tmp_path / 'ck' / 'stage2' / 'latest.pt', weights_only=False)['actor']
     for key, value in source.items():

@@ -563,9 +563,13 @@ def run(argv=None):
     noise = OrnsteinUhlenbeck((config.num_envs, num_vessels, 2), config.ou_mu,
                               config.ou_theta, config.ou_sigma, rng)
 
-    if config.init_from and checkpoint is None:
-        load_networks(config, (actor, critic, actor_target, critic_target))
-        print(f'networks initialised from {config.init_from}', flush=True)
+    # The metadata of a curriculum stage names the run it started from.
+    lineage = {}
+    if config.init_from:
+        lineage = load_networks(config, (actor, critic, actor_target, critic_target),
+                                load=checkpoint is None)
+        if checkpoint is None:
+            print(f'networks initialised from {config.init_from}', flush=True)
 
     start_step, episodes, elapsed_before = 0, [], 0.0
     if checkpoint is not None:
@@ -575,7 +579,10 @@ def run(argv=None):
             module.load_state_dict(checkpoint[key])
         if args.export_only:
             paths = export_actors(actor, config, obs_scale, layouts, limits, config.export_dir,
-                                  {'exported_from_step': checkpoint['step']})
+                                  {'exported_from_step': checkpoint['step'],
+                                   'training_wall_time_s': round(checkpoint['elapsed'], 1),
+                                   'episodes': len(checkpoint['episodes']),
+                                   **({'initialised_from': lineage} if lineage else {})})
             print(f'exported {", ".join(paths.values())}', flush=True)
             return paths
         start_step, episodes = checkpoint['step'], checkpoint['episodes']
@@ -718,14 +725,19 @@ def run(argv=None):
     save_checkpoint(config.total_steps, wall)
     np.save(os.path.join(run_dir, 'episodes.npy'), np.array(episodes))
     extra = {'training_wall_time_s': round(wall, 1), 'episodes': len(episodes)}
+    if lineage:
+        extra['initialised_from'] = lineage
     paths = export_actors(actor, config, obs_scale, layouts, limits,
                           config.export_dir, extra)
     print(f'done in {wall:.0f} s; exported {", ".join(paths.values())}', flush=True)
     return paths
 
 
-def load_networks(config, networks):
+def load_networks(config, networks, load=True):
     """Load ``(actor, critic, actor_target, critic_target)`` from ``config.init_from``.
+
+    Returns the source run's name, seed, steps, wall time and config (for the metadata);
+    with ``load`` False (a resumed stage) the networks are left alone.
 
     Raises:
         ValueError: naming the checkpoint and the field when its networks were trained on
@@ -739,8 +751,13 @@ def load_networks(config, networks):
         if source['config'][key] != getattr(config, key):
             raise ValueError(f'init_from {config.init_from!r}: trained with {key} = '
                              f'{source["config"][key]!r}, this run has {getattr(config, key)!r}')
-    for module, key in zip(networks, ('actor', 'critic', 'actor_target', 'critic_target')):
-        module.load_state_dict(source[key])
+    if load:
+        for module, key in zip(networks, ('actor', 'critic', 'actor_target',
+                                          'critic_target')):
+            module.load_state_dict(source[key])
+    return {'checkpoint': config.init_from, 'run_name': source['config']['run_name'],
+            'seed': source['config']['seed'], 'step': source['step'],
+            'training_wall_time_s': round(source['elapsed'], 1), 'config': source['config']}
 
 
 def actor_forward_role(actor, role, x):
