@@ -49,7 +49,7 @@ def test_non_finite_action_rejected(bad):
     assert np.array_equal(env.state, before)
 
 
-@pytest.mark.parametrize('layout', ['paper', 'relative'])
+@pytest.mark.parametrize('layout', ['paper', 'relative', 'relative_rate'])
 def test_batched_equals_single_formation(layout):
     formation = load_formation(formation_file('case3'))
     episode = EpisodeConfig(max_steps=60, follower_layout=layout)

@@ -94,6 +94,22 @@ def test_relative_layout_pose_c():
     assert observation[3:] == pytest.approx([relative_heading, 0.0, forward, left])
 
 
+def test_relative_rate_layout_adds_the_followed_turn_rate():
+    pose = POSES[2]
+    args = (pose['follower'], pose['leader'], pose['side'], pose['d'], pose['theta'], 5.0)
+    relative = mdp.follower_observation(*args, 'relative')
+    # The followed vessel went from heading 179 deg to -179 deg: +2 deg, not -358 deg.
+    previous = np.array(pose['leader'], dtype=float)
+    now = previous.copy()
+    previous[3], now[3] = 179 * DEG, -179 * DEG
+    args = (pose['follower'], now) + args[2:]
+    observation = mdp.follower_observation(*args, 'relative_rate', previous, 2.0)
+    assert observation[:-1] == pytest.approx(mdp.follower_observation(*args, 'relative'))
+    assert observation[-1] == pytest.approx(math.radians(2.0) / 2.0)
+    assert mdp.follower_observation(*args, 'relative_rate')[-1] == 0.0
+    assert len(observation) == mdp.follower_layout('relative_rate').size == len(relative) + 1
+
+
 def test_leader_reward_zero_at_goal():
     reward, reached = mdp.leader_reward(state(0, 0, 5, 0), 0.0, 4.9, 5.0)
     assert reached and reward == 0.0

@@ -9,6 +9,9 @@ call; the observation they ended with is returned as ``final_observation``.
 
 Every copy has its own required distance and angle per follower (``distance`` and ``angle``,
 ``(K, F)``, initially the formation's): a trainer may give a copy new slots when it resets.
+``previous_state`` is every vessel's state one sample earlier (the start state itself at an
+episode's start), for layouts that observe the followed vessel's turn rate; a trainer that
+moves a copy's start must move it there too.
 """
 
 from dataclasses import dataclass
@@ -105,6 +108,7 @@ class BatchFormationEnv:
         self._start = formation.initial_state()
         self._rng = np.random.default_rng(seed)
         self.state = np.repeat(self._start[None], num_envs, axis=0)
+        self.previous_state = self.state.copy()
         self.goal = np.zeros((num_envs, 2))
         self.steps = np.zeros(num_envs, dtype=np.int64)
 
@@ -123,19 +127,19 @@ class BatchFormationEnv:
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         self.state[:] = self._start
+        self.previous_state[:] = self._start
         self.goal[:] = self.sample_goals(self.num_envs)
         self.steps[:] = 0
         return self.observe()
 
     def observe(self):
         """Observation of the current state of every copy."""
-        return self._observe(self.state, self.goal)
-
-    def _observe(self, state, goal):
-        leader = mdp.leader_observation(state[:, 0], goal[:, 0], goal[:, 1])
+        state, followed = self.state, self._followed
+        leader = mdp.leader_observation(state[:, 0], self.goal[:, 0], self.goal[:, 1])
         followers = mdp.follower_observation(
-            state[:, self._followers], state[:, self._followed], self._side, self.distance,
-            self.angle, self.limits.formation_speed, self.episode.follower_layout)
+            state[:, self._followers], state[:, followed], self._side, self.distance,
+            self.angle, self.limits.formation_speed, self.episode.follower_layout,
+            self.previous_state[:, followed], self.limits.sample_time)
         return Observation(leader, followers)
 
     def step(self, accel, turn_rate):
@@ -148,6 +152,7 @@ class BatchFormationEnv:
         Returns:
             A :class:`Transition`.
         """
+        self.previous_state = self.state
         self.state = kinematics.step(self.state, accel, turn_rate, self.bounds,
                                      self.limits.sample_time)
         self.steps += 1
@@ -166,6 +171,7 @@ class BatchFormationEnv:
         done = reached | truncated
         if done.any():
             self.state[done] = self._start
+            self.previous_state[done] = self._start
             self.goal[done] = self.sample_goals(int(done.sum()))
             self.steps[done] = 0
             observation = self.observe()

@@ -6,7 +6,11 @@ Every function is vectorised: states are arrays ``(..., 4)`` of ``[x, y, speed, 
 
 The follower observation of eq. (17) is the default layout ``'paper'``. It feeds absolute
 headings, which jump by 2 pi when a vessel heads west; the layout ``'relative'`` is a named,
-better-conditioned alternative. A model's metadata records the layout it was trained on and
+better-conditioned alternative, and ``'relative_rate'`` adds the followed vessel's turn rate
+over the last sample. A memoryless policy cannot infer that rate from one observation, yet a
+slot ``d`` metres behind a vessel turning at ``w`` moves sideways at about ``d * w`` (3 m/s at
+30 m and 6 deg/s), which is what a follower of a manoeuvring follower has to anticipate.
+A model's metadata records the layout it was trained on and
 the policy refuses a model whose layout does not match the observation it would be fed.
 """
 
@@ -58,6 +62,10 @@ FOLLOWER_LAYOUTS = {
         'slot_left_ratio',              # slot offset to the left of vessel n, / d_req
     )),
 }
+FOLLOWER_LAYOUTS['relative_rate'] = ObservationLayout(
+    'relative_rate', 1, FOLLOWER_LAYOUTS['relative'].fields + (
+        'followed_turn_rate_rad_s',     # wrap(phi_m(k) - phi_m(k - 1)) / T; 0 without k - 1
+    ))
 
 
 def follower_layout(name):
@@ -112,8 +120,12 @@ def follower_errors(state_n, state_m, side, distance_req, angle_req):
 
 
 def follower_observation(state_n, state_m, side, distance_req, angle_req, formation_speed,
-                         layout='paper'):
-    """Eq. (17) (layout ``'paper'``) or a named variant, shape ``(..., layout size)``."""
+                         layout='paper', state_m_previous=None, sample_time=1.0):
+    """Eq. (17) (layout ``'paper'``) or a named variant, shape ``(..., layout size)``.
+
+    ``state_m_previous`` is the followed vessel's state one sample (``sample_time`` s)
+    earlier, used by ``'relative_rate'`` only; ``None`` (no earlier sample) reads as no turn.
+    """
     layout = follower_layout(layout)
     _, _, distance_error, angle_error = follower_errors(
         state_n, state_m, side, distance_req, angle_req)
@@ -141,6 +153,12 @@ def follower_observation(state_n, state_m, side, distance_req, angle_req, format
             (cos_n * offset_x + sin_n * offset_y) / distance_req,
             (-sin_n * offset_x + cos_n * offset_y) / distance_req,
         ]
+    if layout.name == 'relative_rate':
+        if state_m_previous is None:
+            columns.append(np.zeros(np.shape(state_m[..., HEADING])))
+        else:
+            columns.append(wrap_angle(state_m[..., HEADING] - state_m_previous[..., HEADING])
+                           / sample_time)
     shapes = {np.shape(column) for column in columns}
     if len(shapes) > 1:
         # Broadcasting costs more than the whole observation of one vessel (a policy node's

@@ -81,7 +81,7 @@ class VesselController:
             from usv_policy.rollout import vessel_command
 
             return vessel_command(self.prepare(role), role, own, followed, goal, slot,
-                                  self.limits, self.follower_layout)
+                                  self.limits, self.follower_layout, followed_previous)
         if role == LEADER:
             return 0.0, float(classical.leader_action(own, np.asarray(goal), self.limits))
         accel, turn_rate = classical.follower_action(

@@ -19,7 +19,7 @@ from usv_policy.actor import load_actors
 
 
 def vessel_command(actor, role, own_state, followed_state=None, goal=None, slot=None,
-                   limits=None, follower_layout='paper'):
+                   limits=None, follower_layout='paper', followed_previous=None):
     """One vessel's ``(accel, turn_rate)`` for this sample.
 
     Args:
@@ -31,6 +31,8 @@ def vessel_command(actor, role, own_state, followed_state=None, goal=None, slot=
         slot: ``(distance, angle)`` in m and rad (followers).
         limits: :class:`usv_formation.kinematics.VesselLimits` (followers: formation speed).
         follower_layout: the follower observation layout the actor was trained on.
+        followed_previous: ``(4,)`` of the followed vessel one sample earlier, or ``None``
+            (layout ``'relative_rate'``).
 
     Returns:
         ``(accel, turn_rate)`` as floats; the leader's acceleration is 0.
@@ -41,7 +43,9 @@ def vessel_command(actor, role, own_state, followed_state=None, goal=None, slot=
     distance, angle = slot
     observation = mdp.follower_observation(
         np.asarray(own_state), np.asarray(followed_state), SIDE_OF_ROLE[role], distance,
-        angle, limits.formation_speed, follower_layout)
+        angle, limits.formation_speed, follower_layout,
+        None if followed_previous is None else np.asarray(followed_previous),
+        limits.sample_time)
     accel, turn_rate = actor(observation)
     return float(accel), float(turn_rate)
 
@@ -63,16 +67,19 @@ class DdpgController:
     def act(self, state, goal, previous=None):
         """``(accel, turn_rate)``, each ``(N,)``, from the states ``(N, 4)`` of this sample.
 
-        ``previous`` is accepted for interface parity and unused: a DDPG vessel sees only
-        the current states.
+        ``previous`` (the states one sample earlier, ``None`` at the start) feeds the
+        followed vessel's turn rate to layouts that observe it.
         """
         count = len(self.formation.vessels)
         accel, turn_rate = np.zeros(count), np.zeros(count)
         for i, vessel in enumerate(self.formation.vessels):
-            followed = None if self._followed[i] is None else state[self._followed[i]]
+            m = self._followed[i]
+            followed = None if m is None else state[m]
+            followed_previous = None if m is None or previous is None else previous[m]
             accel[i], turn_rate[i] = vessel_command(
                 self.actors[vessel.role], vessel.role, state[i], followed, goal,
-                (vessel.distance, vessel.angle), self.limits, self.follower_layout)
+                (vessel.distance, vessel.angle), self.limits, self.follower_layout,
+                followed_previous)
         return accel, turn_rate
 
 

@@ -326,8 +326,9 @@ class TrainingFormation:
     Wraps :class:`usv_formation.batch_env.BatchFormationEnv` (whose auto-reset puts every
     ended copy back at the formation's start) and, for a fraction of the new episodes,
     moves the followers' start states (option ``start_jitter_*``). Only the env's public
-    ``state``, ``distance``, ``angle`` and ``observe()`` are used, so the MDP is the core's
-    own. Option ``slot_*`` gives the followers of a fraction of the new episodes new slots.
+    ``state``, ``previous_state``, ``distance``, ``angle`` and ``observe()`` are used, so the
+    MDP is the core's own. Option ``slot_*`` gives the followers of a fraction of the new
+    episodes new slots.
     """
 
     def __init__(self, config, formation, limits, rng):
@@ -368,6 +369,7 @@ class TrainingFormation:
                                                self.bounds.speed_max[self.followers])
         rows = np.flatnonzero(chosen)
         self.env.state[rows[:, None], self.followers[None, :]] = state
+        self.env.previous_state[rows[:, None], self.followers[None, :]] = state
 
     def _new_slots(self, mask):
         """Draw the slots of the copies in ``mask`` (option ``slot_*``)."""
