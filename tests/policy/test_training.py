@@ -183,3 +183,12 @@ def test_report_writes_the_three_figures_per_prefix(tmp_path):
     assert names == sorted(f'{prefix}_{kind}.png' for prefix in ('training', 'stage2')
                            for kind in ('steps', 'rewards', 'errors'))
     assert all(os.path.getsize(path) > 1000 for path in written + staged)
+
+
+def test_train_command_reports_a_bad_option_in_one_line(tmp_path, capsys):
+    code = train.main(['--config', os.path.join(ROOT, 'params', 'training.yaml'),
+                       '--set', f'init_from={tmp_path / "missing.pt"}'])
+    assert code == 2
+    error = capsys.readouterr().err
+    assert error.startswith('train: error: init_from ') and 'missing.pt' in error
+    assert 'Traceback' not in error

@@ -506,8 +506,20 @@ def parse_args(argv=None):
 
 
 def main(argv=None):
-    """Console entry point (``ros2 run usv_policy train``); returns the exit code 0."""
-    run(argv)
+    """Console entry point (``ros2 run usv_policy train``); returns the exit code.
+
+    A bad option or file is reported in one line (exit code 2); Ctrl-C stops the run and
+    points at the newest checkpoint, written every ``checkpoint_every`` steps (exit 130).
+    """
+    try:
+        run(argv)
+    except (ValueError, OSError) as error:
+        print(f'train: error: {error}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print('train: interrupted; continue with --resume checkpoints/<run>/latest.pt',
+              file=sys.stderr)
+        return 130
     return 0
 
 
