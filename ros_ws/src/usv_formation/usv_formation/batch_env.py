@@ -136,10 +136,11 @@ class BatchFormationEnv:
         """Observation of the current state of every copy."""
         state, followed = self.state, self._followed
         leader = mdp.leader_observation(state[:, 0], self.goal[:, 0], self.goal[:, 1])
+        previous = self.previous_state[:, followed] if self.layout.uses_previous else None
         followers = mdp.follower_observation(
             state[:, self._followers], state[:, followed], self._side, self.distance,
-            self.angle, self.limits.formation_speed, self.episode.follower_layout,
-            self.previous_state[:, followed], self.limits.sample_time)
+            self.angle, self.limits.formation_speed, self.episode.follower_layout, previous,
+            self.limits.sample_time)
         return Observation(leader, followers)
 
     def step(self, accel, turn_rate):

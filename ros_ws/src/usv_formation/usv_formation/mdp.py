@@ -36,6 +36,11 @@ class ObservationLayout:
         """Number of entries."""
         return len(self.fields)
 
+    @property
+    def uses_previous(self):
+        """Whether the followed vessel's state one sample earlier enters the observation."""
+        return 'followed_turn_rate_rad_s' in self.fields
+
     def as_dict(self):
         """Plain-data form for model metadata."""
         return {'name': self.name, 'version': self.version, 'fields': list(self.fields)}
@@ -153,7 +158,7 @@ def follower_observation(state_n, state_m, side, distance_req, angle_req, format
             (cos_n * offset_x + sin_n * offset_y) / distance_req,
             (-sin_n * offset_x + cos_n * offset_y) / distance_req,
         ]
-    if layout.name == 'relative_rate':
+    if layout.uses_previous:
         if state_m_previous is None:
             columns.append(np.zeros(np.shape(state_m[..., HEADING])))
         else:
