@@ -78,7 +78,7 @@ class FormationEnv:
                 if vessel_id in old_index:
                     state[i] = old_state[old_index[vessel_id]]
         self.state = state
-        # After a switch (or a reset) no vessel has turned yet.
+        # Right after a switch no vessel has turned yet.
         self.previous_state = state.copy()
 
     def reset(self, goal=None):

@@ -9,9 +9,9 @@ headings, which jump by 2 pi when a vessel heads west; the layout ``'relative'``
 better-conditioned alternative, and ``'relative_rate'`` adds the followed vessel's turn rate
 over the last sample. A memoryless policy cannot infer that rate from one observation, yet a
 slot ``d`` metres behind a vessel turning at ``w`` moves sideways at about ``d * w`` (3 m/s at
-30 m and 6 deg/s), which is what a follower of a manoeuvring follower has to anticipate.
-A model's metadata records the layout it was trained on and
-the policy refuses a model whose layout does not match the observation it would be fed.
+30 m and 6 deg/s), which is what a follower of a manoeuvring follower has to anticipate. A
+model's metadata records the layout it was trained on and the policy refuses a model whose
+layout does not match the observation it would be fed.
 """
 
 from dataclasses import dataclass
