@@ -594,9 +594,8 @@ def run(argv=None):
         if args.export_only:
             paths = export_actors(actor, config, obs_scale, layouts, limits, config.export_dir,
                                   {'exported_from_step': checkpoint['step'],
-                                   'training_wall_time_s': round(checkpoint['elapsed'], 1),
-                                   'episodes': len(checkpoint['episodes']),
-                                   **({'initialised_from': lineage} if lineage else {})})
+                                   **run_facts(checkpoint['elapsed'], checkpoint['episodes'],
+                                               lineage)})
             print(f'exported {", ".join(paths.values())}', flush=True)
             return paths
         start_step, episodes = checkpoint['step'], checkpoint['episodes']
@@ -738,13 +737,18 @@ def run(argv=None):
     wall = time.monotonic() - start_time + elapsed_before
     save_checkpoint(config.total_steps, wall)
     np.save(os.path.join(run_dir, 'episodes.npy'), np.array(episodes))
-    extra = {'training_wall_time_s': round(wall, 1), 'episodes': len(episodes)}
-    if lineage:
-        extra['initialised_from'] = lineage
     paths = export_actors(actor, config, obs_scale, layouts, limits,
-                          config.export_dir, extra)
+                          config.export_dir, run_facts(wall, episodes, lineage))
     print(f'done in {wall:.0f} s; exported {", ".join(paths.values())}', flush=True)
     return paths
+
+
+def run_facts(wall, episodes, lineage):
+    """Return what a run adds to its export: wall time, episodes and, for a stage, lineage."""
+    facts = {'training_wall_time_s': round(wall, 1), 'episodes': len(episodes)}
+    if lineage:
+        facts['initialised_from'] = lineage
+    return facts
 
 
 def load_networks(config, networks, load=True):
