@@ -76,7 +76,8 @@ def test_smoke_train_exports_working_torchscript(tmp_path):
         '--set', 'num_envs=4', '--set', 'total_steps=300', '--set', 'learning_starts=64',
         '--set', 'batch_size=32', '--set', 'hidden=[32, 32]', '--set', 'log_every_s=1000',
         '--set', 'checkpoint_every=100', '--set', f'checkpoint_dir={tmp_path / "ck"}',
-        '--set', 'run_name=smoke', '--set', f'export_dir={out}', '--set', 'threads=1'])
+        '--set', 'run_name=smoke', '--set', f'export_dir={out}', '--set', 'threads=1',
+        '--set', 'export_actor=online'])
     assert sorted(paths) == ['leader', 'left', 'right']
     assert (tmp_path / 'ck' / 'smoke' / 'latest.pt').is_file()
     with open(out / 'left.json', encoding='utf-8') as stream:
@@ -92,9 +93,25 @@ def test_smoke_train_exports_working_torchscript(tmp_path):
     resumed = train.run(['--resume', str(tmp_path / 'ck' / 'smoke' / 'latest.pt'),
                          '--set', f'export_dir={tmp_path / "again"}'])
     assert os.path.isfile(resumed['left'])
+    # export_actor=target exports the soft-updated copy; only export options may change.
+    checkpoint = tmp_path / 'ck' / 'smoke' / 'latest.pt'
+    train.run(['--export-only', str(checkpoint), '--set', 'export_actor=target',
+               '--set', f'export_dir={tmp_path / "target"}'])
+    networks = torch.load(checkpoint, weights_only=False)
+    for directory, key in (('again', 'actor'), ('target', 'actor_target')):
+        first = torch.jit.load(str(tmp_path / directory / 'left.pt')).state_dict()['net.0.weight']
+        trained = networks[key]['net.0.weight'][train.LEFT, :first.shape[1]]
+        assert torch.equal(first.t(), trained), key
+    assert not torch.equal(networks['actor']['net.0.weight'],
+                           networks['actor_target']['net.0.weight'])
+    with open(tmp_path / 'target' / 'left.json', encoding='utf-8') as stream:
+        assert json.load(stream)['training_config']['export_actor'] == 'target'
+    with pytest.raises(ValueError, match=r'total_steps: a resumed or exported run keeps'):
+        train.run(['--resume', str(checkpoint), '--set', 'total_steps=600'])
+    with pytest.raises(ValueError, match=r"export_actor must be one of \['online', 'target'\]"):
+        train.run(['--export-only', str(checkpoint), '--set', 'export_actor=best'])
     # A curriculum stage on another formation starts from the checkpoint's networks: with
     # no update before its end, it exports the very actors it was given.
-    checkpoint = tmp_path / 'ck' / 'smoke' / 'latest.pt'
     stage = [
         '--config', os.path.join(ROOT, 'params', 'training.yaml'),
         '--set', f'formation={os.path.join(ROOT, "params", "formations", "training_deep.yaml")}',

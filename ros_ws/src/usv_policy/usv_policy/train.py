@@ -49,6 +49,9 @@ ACTIONS = {
     'right': (('acceleration', 'm/s^2'), ('turn_rate', 'rad/s')),
 }
 METADATA_VERSION = 1
+EXPORTABLE_ACTORS = ('online', 'target')
+# What --resume and --export-only may change of a checkpoint's config: where and what to export.
+EXPORT_OPTIONS = ('export_dir', 'export_actor')
 
 
 @dataclass
@@ -92,6 +95,10 @@ class TrainConfig:
         frozen_roles: roles (``'leader'``, ``'left'``, ``'right'``) whose actor and critic
             get no gradient in this run (paper: none): a curriculum stage that teaches the
             followers a new formation keeps the leader it was given, which still explores.
+        export_actor: which actor is exported, ``'online'`` (the one the policy gradient
+            trains; paper) or ``'target'`` (its soft-updated copy, a Polyak average of the
+            online actor over about ``1 / tau`` updates, so the update noise of the last
+            steps is averaged out).
         learning_starts: transitions per role collected before the first update.
         hidden_matmul: ``'bfloat16'`` runs the 400 x 300 products in bfloat16 (AMX on
             this CPU), parameters and the other layers stay float32 (paper: float32).
@@ -136,6 +143,7 @@ class TrainConfig:
     slot_angle_deg_range: list = field(default_factory=lambda: [120.0, 165.0])
     init_from: str = ''
     frozen_roles: list = field(default_factory=list)
+    export_actor: str = 'online'
     learning_starts: int = 1000
     hidden_matmul: str = 'float32'
     run_name: str = ''
@@ -532,8 +540,10 @@ def run(argv=None):
         config = TrainConfig(**checkpoint['config'])
         for item in overrides:
             key, _, text = item.partition('=')
-            if key == 'export_dir':
-                config.export_dir = yaml.safe_load(text)
+            if key not in EXPORT_OPTIONS:
+                raise ValueError(f'{key}: a resumed or exported run keeps the config of its '
+                                 f'checkpoint; only {list(EXPORT_OPTIONS)} can be set')
+            setattr(config, key, yaml.safe_load(text))
     else:
         config = TrainConfig.from_yaml(args.config, overrides)
     if not config.run_name:
@@ -566,6 +576,10 @@ def run(argv=None):
     critic_optimizer = torch.optim.Adam(critic.parameters(), lr=config.critic_lr, fused=True)
     online = list(actor.parameters()) + list(critic.parameters())
     target = list(actor_target.parameters()) + list(critic_target.parameters())
+    if config.export_actor not in EXPORTABLE_ACTORS:
+        raise ValueError(f'export_actor must be one of {list(EXPORTABLE_ACTORS)}, got '
+                         f'{config.export_actor!r}')
+    exported = {'online': actor, 'target': actor_target}[config.export_actor]
     unknown = sorted(set(config.frozen_roles) - set(ROLES))
     if unknown:
         raise ValueError(f'frozen_roles: unknown role(s) {unknown}; roles are {list(ROLES)}')
@@ -592,7 +606,7 @@ def run(argv=None):
                             (critic_optimizer, 'critic_opt'), (buffer, 'buffer')):
             module.load_state_dict(checkpoint[key])
         if args.export_only:
-            paths = export_actors(actor, config, obs_scale, layouts, limits, config.export_dir,
+            paths = export_actors(exported, config, obs_scale, layouts, limits, config.export_dir,
                                   {'exported_from_step': checkpoint['step'],
                                    **run_facts(checkpoint['elapsed'], checkpoint['episodes'],
                                                lineage)})
@@ -737,7 +751,7 @@ def run(argv=None):
     wall = time.monotonic() - start_time + elapsed_before
     save_checkpoint(config.total_steps, wall)
     np.save(os.path.join(run_dir, 'episodes.npy'), np.array(episodes))
-    paths = export_actors(actor, config, obs_scale, layouts, limits,
+    paths = export_actors(exported, config, obs_scale, layouts, limits,
                           config.export_dir, run_facts(wall, episodes, lineage))
     print(f'done in {wall:.0f} s; exported {", ".join(paths.values())}', flush=True)
     return paths
