@@ -84,10 +84,10 @@ class TrainConfig:
             (paper: 0, always the Table II start).
         slot_fraction, slot_distance_range, slot_angle_deg_range: a fraction
             ``slot_fraction`` of the episodes gives each follower a required distance and
-            angle drawn uniformly from these ranges instead of Table II's 42.43 m and
-            135 deg, starting from the Table II positions, so off its slot (paper: 0).
-            Added vessels fly other shapes (30 m and 150 deg in Tables III to V) and start
-            away from them.
+            angle drawn uniformly from these ranges instead of the training formation's
+            (Table II: 42.43 m and 135 deg), from the formation's start positions, so off
+            its slot (paper: 0). Added vessels fly other shapes (30 m and 150 deg in Tables
+            III to V) and start away from them.
         init_from: path of a checkpoint whose actors, critics and target networks start
             this run instead of a fresh initialisation (paper: ''), for a second curriculum
             stage on another formation; its replay memory, optimiser state and step count
