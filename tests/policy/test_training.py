@@ -90,11 +90,10 @@ def test_smoke_train_exports_working_torchscript(tmp_path):
         assert action.shape == (16, 1 if role == 'leader' else 2)
         assert np.all(np.isfinite(action))
     # Resume continues from the checkpoint.
-    resumed = train.run(['--resume', str(tmp_path / 'ck' / 'smoke' / 'latest.pt'),
-                         '--set', f'export_dir={tmp_path / "again"}'])
+    checkpoint = tmp_path / 'ck' / 'smoke' / 'latest.pt'
+    resumed = train.run(['--resume', str(checkpoint), '--set', f'export_dir={tmp_path / "again"}'])
     assert os.path.isfile(resumed['left'])
     # export_actor=target exports the soft-updated copy; only export options may change.
-    checkpoint = tmp_path / 'ck' / 'smoke' / 'latest.pt'
     train.run(['--export-only', str(checkpoint), '--set', 'export_actor=target',
                '--set', f'export_dir={tmp_path / "target"}'])
     networks = torch.load(checkpoint, weights_only=False)
