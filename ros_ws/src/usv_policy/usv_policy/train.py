@@ -49,7 +49,6 @@ ACTIONS = {
     'right': (('acceleration', 'm/s^2'), ('turn_rate', 'rad/s')),
 }
 METADATA_VERSION = 1
-EXPORTABLE_ACTORS = ('online', 'target')
 # What --resume and --export-only may change of a checkpoint's config: where and what to export.
 EXPORT_OPTIONS = ('export_dir', 'export_actor')
 
@@ -576,10 +575,11 @@ def run(argv=None):
     critic_optimizer = torch.optim.Adam(critic.parameters(), lr=config.critic_lr, fused=True)
     online = list(actor.parameters()) + list(critic.parameters())
     target = list(actor_target.parameters()) + list(critic_target.parameters())
-    if config.export_actor not in EXPORTABLE_ACTORS:
-        raise ValueError(f'export_actor must be one of {list(EXPORTABLE_ACTORS)}, got '
+    exportable = {'online': actor, 'target': actor_target}
+    if config.export_actor not in exportable:
+        raise ValueError(f'export_actor must be one of {list(exportable)}, got '
                          f'{config.export_actor!r}')
-    exported = {'online': actor, 'target': actor_target}[config.export_actor]
+    exported = exportable[config.export_actor]
     unknown = sorted(set(config.frozen_roles) - set(ROLES))
     if unknown:
         raise ValueError(f'frozen_roles: unknown role(s) {unknown}; roles are {list(ROLES)}')
