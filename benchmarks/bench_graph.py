@@ -13,7 +13,8 @@
 2. Realtime mode at rate_factor 1.0 with case3 for --duration seconds: the simulator's
    state-publication -> command-arrival latency (p50, p99, max) and the missing commands.
 3. Resident memory (VmRSS) of every per-vessel process.
-4. CPU time per sample of the simulator, the manager and the policy processes (every run).
+4. CPU time per sample of the simulator, the manager, the policy processes and this
+   benchmark's own monitor node (every run).
 """
 
 import argparse
@@ -25,6 +26,7 @@ import signal
 import subprocess
 import sys
 import time
+from types import SimpleNamespace
 
 import yaml
 
@@ -96,6 +98,7 @@ class Monitor:
 
     def __init__(self):
         import rclpy
+        from rclpy.experimental import EventsExecutor
         from rclpy.qos import DurabilityPolicy
         from rclpy.qos import QoSProfile
         from rclpy.qos import ReliabilityPolicy
@@ -109,6 +112,11 @@ class Monitor:
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.node.create_subscription(SimStatus, '/sim/status', self._on_status, latched)
+        # One executor, the node added once: rclpy.spin_once(node) adds and removes the node
+        # on every call, which cost this process about 0.6 ms of CPU per sample, taken from
+        # the two cores the measured graph runs on.
+        self.executor = EventsExecutor()
+        self.executor.add_node(self.node)
 
     def _on_status(self, msg):
         self.status = msg
@@ -123,7 +131,7 @@ class Monitor:
         while not predicate():
             if time.monotonic() > deadline:
                 raise RuntimeError('benchmark run did not finish in time')
-            self.rclpy.spin_once(self.node, timeout_sec=0.1)
+            self.executor.spin_once(timeout_sec=0.1)
 
 
 def wait_started(process, text, timeout=60.0):
@@ -165,7 +173,8 @@ def run_graph(monitor, formation_path, ids, host, mode, steps, controller, durat
                                           '--ros-args', '-p', f'vessel_id:={vid}', '-p',
                                           f'controller:={controller}'))
         timeout = (duration or 0) * 1.5 + 600.0
-        groups = {'simulator': [sim], 'manager': [manager], 'policies': policies}
+        groups = {'simulator': [sim], 'manager': [manager], 'policies': policies,
+                  'benchmark': [SimpleNamespace(pid=os.getpid())]}
         monitor.spin_until(lambda: monitor.status is not None and monitor.status.step >= 10,
                            timeout)
         cpu_start = {name: sum(cpu_seconds(p.pid) for p in group)

@@ -50,3 +50,9 @@ def test_case1_with_the_fleet_host_equals_the_offline_evaluator(launch, watch):
     for column, vid in enumerate(graph.formation.ids):
         np.testing.assert_allclose(watcher.trajectory(vid, steps)[:, :2],
                                    expected[:, column, :2], rtol=0, atol=1e-6, err_msg=vid)
+    # The hosted nodes share the fleet node's readers: one per state topic (the leader's
+    # state is wanted by three nodes) and one of /clock.
+    for topic in ['/clock', *(f'/{vid}/state' for vid in graph.formation.ids)]:
+        readers = [info.node_name for info in watcher.node.get_subscriptions_info_by_topic(topic)]
+        assert readers.count('fleet') == 1, (topic, readers)
+        assert not {'leader', 'follower'} & set(readers), (topic, readers)

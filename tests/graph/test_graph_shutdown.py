@@ -21,4 +21,8 @@ def test_every_node_exits_cleanly(launch, watch, processes, signum):
         process._signal_group(signum)
     for process in every:
         assert process.wait() == 0, process.describe()
-        assert 'Traceback' not in process.stderr, process.describe()
+        output = process.stdout + process.stderr
+        # The EventsExecutor reports a callback that failed as '[FATAL] ...' plus 'File ...'
+        # lines without the word Traceback.
+        for sign in ('Traceback', 'File "', '[FATAL]'):
+            assert sign not in output, process.describe()

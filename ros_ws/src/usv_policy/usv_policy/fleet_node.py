@@ -32,6 +32,8 @@ class FleetNode(Node):
     """Reads the fleet's parameters and builds one policy node per vessel."""
 
     def __init__(self, **kwargs):
+        kwargs.setdefault('parameter_overrides', []).append(
+            Parameter('use_sim_time', value=True))
         super().__init__('fleet', **kwargs)
         params = graph.ValidatedParameters(self)
         declare = params.declare
@@ -71,14 +73,26 @@ class FleetNode(Node):
         self.forwarded = [Parameter(name, value=values[name]) for name in _FORWARDED]
 
     def make_policy_nodes(self):
-        """One policy node per vessel, in its namespace."""
+        """One policy node per vessel, in its namespace, sharing the fleet's readers.
+
+        Every message costs each of its readers its Python conversion, so the hosted nodes
+        share one reader per state topic (:class:`usv_sim.graph.StateSubscriptions`) and the
+        fleet node's single /clock reader: each node's clock is moved from its own time
+        source to the fleet's (rclpy has no public call for that; its use_sim_time stays
+        true and its clock follows /clock as before).
+        """
+        states = graph.StateSubscriptions(self)
         nodes = []
         for vid, is_leader, follow in self.vessels:
             overrides = self.forwarded + [Parameter('vessel_id', value=vid)]
             if follow:
                 overrides.append(Parameter('follow', value=follow))
             node_class = LeaderNode if is_leader else FollowerNode
-            nodes.append(node_class(namespace=f'/{vid}', parameter_overrides=overrides))
+            node = node_class(namespace=f'/{vid}', parameter_overrides=overrides,
+                              state_subscriptions=states)
+            node._time_source.detach_node()
+            self._time_source.attach_clock(node.get_clock())
+            nodes.append(node)
         executor = self.get_parameter('executor').value
         self.get_logger().info(f'hosting {len(nodes)} policy nodes on the {executor} '
                                f'executor: {[v[0] for v in self.vessels]}')

@@ -32,7 +32,6 @@ from usv_formation.formation import SIDE_OF_ROLE
 from usv_formation_msgs.msg import FormationAssignment
 from usv_formation_msgs.msg import FormationRoster
 from usv_formation_msgs.msg import VesselCommand
-from usv_formation_msgs.msg import VesselState
 from usv_formation_msgs.srv import JoinFormation
 from usv_sim import graph
 
@@ -107,10 +106,12 @@ class PolicyNode(Node):
 
     join_as_leader = False
 
-    def __init__(self, node_name, **kwargs):
+    def __init__(self, node_name, state_subscriptions=None, **kwargs):
         kwargs.setdefault('parameter_overrides', []).append(
             Parameter('use_sim_time', value=True))
         super().__init__(node_name, **kwargs)
+        # A fleet host passes the readers it shares among its nodes.
+        self._states = state_subscriptions or graph.StateSubscriptions(self)
         params = graph.ValidatedParameters(self, self._on_parameters_changed)
         declare = params.declare
         declare('vessel_id', '', 'Vessel id (e.g. usv1); empty: the last part of the node '
@@ -168,8 +169,7 @@ class PolicyNode(Node):
         self._degraded = None
         self._controller_error = None
         self._cmd_pub = None
-        self._own_sub = None
-        self._followed_sub = None
+        self._unsubscribe_followed = None
         self._assignment_sub = None
         self._join_requested = False
         self._waiting_for = None
@@ -258,8 +258,7 @@ class PolicyNode(Node):
         vid = self.vessel_id
         self._cmd_pub = self.create_publisher(VesselCommand, graph.command_topic(vid),
                                               graph.COMMAND_PUBLISHER_QOS)
-        self._own_sub = self.create_subscription(VesselState, graph.state_topic(vid),
-                                                 self._on_own_state, graph.STATE_QOS)
+        self._states.subscribe(vid, self._on_own_state)
         self._assignment_sub = self.create_subscription(
             FormationAssignment, graph.assignment_topic(vid), self._on_assignment,
             graph.LATCHED_QOS)
@@ -291,15 +290,14 @@ class PolicyNode(Node):
             self.get_logger().error(self._controller_error)
         follow = msg.follow if role != LEADER else None
         if follow != self.follow_id:
-            if self._followed_sub is not None:
-                self.destroy_subscription(self._followed_sub)
-                self._followed_sub = None
+            if self._unsubscribe_followed is not None:
+                self._unsubscribe_followed()
+                self._unsubscribe_followed = None
             self.followed = {}
             self.follow_id = follow
             if follow:
-                self._followed_sub = self.create_subscription(
-                    VesselState, graph.state_topic(follow), self._on_followed_state,
-                    graph.STATE_QOS)
+                self._unsubscribe_followed = self._states.subscribe(
+                    follow, self._on_followed_state)
         self.assignment = msg
         pending = [step for step in self.own if step > self.answered]
         if pending:

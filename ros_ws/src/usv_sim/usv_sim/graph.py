@@ -10,6 +10,7 @@ import math
 import os
 from pathlib import Path
 import re
+import signal
 import sys
 
 from builtin_interfaces.msg import Time
@@ -29,6 +30,7 @@ from rclpy.qos import HistoryPolicy
 from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 from usv_formation.formation import LEADER
 from usv_formation.formation import LEFT_ROLE
 from usv_formation.formation import RIGHT_ROLE
@@ -133,6 +135,40 @@ def state_message(vessel_id, step, state, sample_time):
 def state_array(msg):
     """Return ``[x, y, speed, heading]`` of a VesselState."""
     return np.array([msg.x, msg.y, msg.speed, msg.heading], dtype=float)
+
+
+class StateSubscriptions:
+    """Vessel state subscriptions of one process, one DDS reader per topic however many want it.
+
+    Taking a message costs rclpy about 0.15 ms of Python (building the message object), once
+    per reader; in a fleet host the leader's state alone is wanted by its own node and by
+    each of its followers. A policy node subscribes through the instance it is given: its
+    own (per-vessel process) or the fleet's, shared by every hosted node. The readers belong
+    to the instance's node.
+    """
+
+    def __init__(self, node):
+        self._node = node
+        self._readers = {}
+
+    def subscribe(self, vessel_id, callback):
+        """Call ``callback(msg)`` with every state of ``vessel_id``; return the unsubscriber."""
+        topic = state_topic(vessel_id)
+        if topic not in self._readers:
+            callbacks = []
+            subscription = self._node.create_subscription(
+                VesselState, topic, lambda msg: [cb(msg) for cb in tuple(callbacks)],
+                STATE_QOS)
+            self._readers[topic] = (subscription, callbacks)
+        subscription, callbacks = self._readers[topic]
+        callbacks.append(callback)
+
+        def unsubscribe():
+            callbacks.remove(callback)
+            if not callbacks:
+                self._node.destroy_subscription(subscription)
+                del self._readers[topic]
+        return unsubscribe
 
 
 def free_slot(followed, side, distance, angle, others, clearance):
@@ -314,13 +350,17 @@ def run_node(make_nodes, args=None):
     """Run the node(s) built by ``make_nodes()`` on one executor: the Jazzy shutdown pattern.
 
     ``make_nodes`` returns a node or a list of nodes; the first one's ``executor``
-    parameter (:func:`declare_executor`) picks the executor. SIGINT and SIGTERM both shut
-    the context down (rclpy's handlers for both are installed explicitly), which ends the
-    spin: exit code 0, no traceback. A ParameterError at start is one line on stderr and
-    exit code 1. The first node may carry a ``finished`` future (its result is the exit
-    code) to end the spin itself.
+    parameter (:func:`declare_executor`) picks the executor. SIGINT and SIGTERM end the spin
+    between callbacks: exit code 0, no traceback. (rclpy's own handlers shut the context
+    down at once, so a callback that is running fails on its next publish, and the
+    EventsExecutor logs that as a fatal error with its stack.) A ParameterError at start is
+    one line on stderr and exit code 1. The first node may carry a ``finished`` future (its
+    result is the exit code) to end the spin itself.
     """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
+    signals = []
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda received, _frame: signals.append(received))
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     nodes = []
     code = 0
     try:
@@ -330,23 +370,19 @@ def run_node(make_nodes, args=None):
         executor = make_executor(first.get_parameter('executor').value)
         for node in nodes:
             executor.add_node(node)
-        finished = getattr(first, 'finished', None)
-        # EventsExecutor.spin() in rclpy 7.1.6 does not return on shutdown; spin_once in a
-        # loop ends on shutdown and on ``finished`` with either executor.
-        while rclpy.ok() and not (finished is not None and finished.done()):
-            executor.spin_once(timeout_sec=0.2)
-        if finished is not None and finished.done():
+        finished = getattr(first, 'finished', None) or Future()
+        # Python runs a signal's handler only when the executor returns to it, so the spin
+        # goes in slices. Slices until ``finished`` rather than spin_once: one return to
+        # Python per slice instead of per callback.
+        while not signals and rclpy.ok() and not finished.done():
+            executor.spin_until_future_complete(finished, timeout_sec=0.1)
+        if finished.done():
             code = finished.result()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParameterError as error:
         print(f'{error}', file=sys.stderr)
         code = 1
-    except Exception:
-        # A callback that was running when a signal shut the context down fails on its
-        # next publish; that is the shutdown, not an error.
-        if rclpy.ok():
-            raise
     finally:
         for node in nodes:
             node.destroy_node()

@@ -83,13 +83,14 @@ class SimulatorClient:
         self.remove = self.node.create_client(RemoveVessel, graph.REMOVE_SERVICE)
         self._executor = SingleThreadedExecutor()
         self._executor.add_node(self.node)
+        self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, name='simulator_client', daemon=True)
         self._thread.start()
 
     def _spin(self):
         try:
-            while rclpy.ok():
-                self._executor.spin_once(timeout_sec=0.2)
+            while rclpy.ok() and not self._stop.is_set():
+                self._executor.spin_once(timeout_sec=0.1)
         except ExternalShutdownException:
             pass
 
@@ -99,8 +100,11 @@ class SimulatorClient:
 
     def destroy(self):
         """Stop the thread and destroy the node."""
-        self._executor.shutdown(timeout_sec=1.0)
+        # The context is still up (signals only end the main spin): the thread must leave
+        # its spin before the executor and the node go.
+        self._stop.set()
         self._thread.join(timeout=1.0)
+        self._executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
 
 
