@@ -34,6 +34,7 @@ follower_layout: relative  # no absolute headings, no wrap at +-pi (paper: 'pape
 obs_scale: 5.0             # fixed input gain, baked into the exported actors (paper: 1)
 reward_scale: 1.0          # (paper: 1)
 heading_weight: 0.0        # extra -w |wrap(phi_n - phi_m)| follower reward (paper: 0)
+smoothness_weight: 0.0     # followers' actor loss + w |mu(s_t) - mu(s_t+1)|^2 (CAPS; paper: 0)
 noise_final: 0.3           # OU sigma multiplier reached at the end, linear (paper: 1)
 lr_final: 0.3              # learning-rate multiplier reached at the end, linear (paper: 1)
 start_jitter_fraction: 0.0  # share of episodes with followers moved off the Table II start

@@ -134,6 +134,14 @@ def test_smoke_train_exports_working_torchscript(tmp_path):
     for key, value in source.items():
         assert torch.equal(value[0], frozen[key][0]), key
     assert not all(torch.equal(value[1:], frozen[key][1:]) for key, value in source.items())
+    # The smoothness term changes what the followers learn.
+    train.run(stage + ['--set', 'learning_starts=32', '--set', 'batch_size=32',
+                       '--set', 'run_name=smooth', '--set', 'frozen_roles=[leader]',
+                       '--set', 'smoothness_weight=1.0'])
+    smooth = torch.load(tmp_path / 'ck' / 'smooth' / 'latest.pt', weights_only=False)['actor']
+    assert not all(torch.equal(frozen[key][1:], smooth[key][1:]) for key in source)
+    with pytest.raises(ValueError, match=r'smoothness_weight must be >= 0, got -1.0'):
+        train.run(stage + ['--set', 'smoothness_weight=-1.0'])
     with pytest.raises(ValueError, match=r"frozen_roles: unknown role\(s\) \['boss'\]"):
         train.run(stage + ['--set', 'frozen_roles=[boss]'])
     with pytest.raises(ValueError, match=r'init_from .*hidden = \[32, 32\].*\[16, 16\]'):

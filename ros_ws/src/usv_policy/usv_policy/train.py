@@ -74,6 +74,11 @@ class TrainConfig:
             ``|wrap(phi_n - phi_m)|`` (paper: 0). Heading alignment is what a rigid
             formation has in steady state; penalising overshoot keeps chains of followers
             from amplifying each other's heading swings.
+        smoothness_weight: the followers' actor loss plus ``smoothness_weight`` times the
+            mean squared change of their normalised action from one sample to the next,
+            ``|mu(s_t) - mu(s_t+1)|^2`` over replayed transitions (paper: 0; the temporal
+            term of CAPS, Mysore et al. 2021). The critic and the rewards are unchanged; it
+            targets a period-2 limit cycle the followers fall into in sustained turns.
         noise_final: OU sigma decays linearly to ``noise_final * ou_sigma`` (paper: 1).
         lr_final: both learning rates decay linearly to ``lr_final`` times their
             initial value (paper: 1, constant).
@@ -131,6 +136,7 @@ class TrainConfig:
     obs_scale: float = 1.0
     reward_scale: float = 1.0
     heading_weight: float = 0.0
+    smoothness_weight: float = 0.0
     noise_final: float = 1.0
     lr_final: float = 1.0
     start_jitter_fraction: float = 0.0
@@ -586,6 +592,10 @@ def run(argv=None):
     # A zero loss weight gives a role zero gradients, so Adam (whose moments start at 0)
     # leaves its parameters exactly as they are.
     role_weight = torch.tensor([0.0 if role in config.frozen_roles else 1.0 for role in ROLES])
+    if config.smoothness_weight < 0.0:
+        raise ValueError(f'smoothness_weight must be >= 0, got {config.smoothness_weight}')
+    smoothness_weight = config.smoothness_weight * role_weight * torch.tensor(
+        [float(index != LEADER) for index in range(len(ROLES))])
     buffer = ReplayBuffer(config.buffer_size, obs_size)
     num_vessels = envs.num_vessels
     noise = OrnsteinUhlenbeck((config.num_envs, num_vessels, 2), config.ou_mu,
@@ -731,7 +741,11 @@ def run(argv=None):
                 critic_optimizer.zero_grad(set_to_none=True)
                 critic_loss.backward()
                 critic_optimizer.step()
-                actor_loss = -(critic(obs, actor(obs)).mean(dim=(1, 2)) * role_weight).sum()
+                policy_action = actor(obs)
+                actor_loss = -(critic(obs, policy_action).mean(dim=(1, 2)) * role_weight).sum()
+                if config.smoothness_weight:
+                    change = (policy_action - actor(next_obs)).pow(2).sum(dim=2).mean(dim=1)
+                    actor_loss = actor_loss + (change * smoothness_weight).sum()
                 actor_optimizer.zero_grad(set_to_none=True)
                 actor_loss.backward()
                 actor_optimizer.step()
