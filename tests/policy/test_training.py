@@ -123,6 +123,14 @@ def test_smoke_train_exports_working_torchscript(tmp_path):
     with open(tmp_path / 'stage2' / 'left.json', encoding='utf-8') as stream:
         lineage = json.load(stream)['initialised_from']
     assert (lineage['run_name'], lineage['step']) == ('smoke', 300)
+    # The stage's own checkpoint carries the lineage: re-exporting it needs no source file.
+    hidden_source = tmp_path / 'source-moved.pt'
+    os.replace(checkpoint, hidden_source)
+    train.run(['--export-only', str(tmp_path / 'ck' / 'stage2' / 'latest.pt'),
+               '--set', f'export_dir={tmp_path / "stage2-again"}'])
+    os.replace(hidden_source, checkpoint)
+    with open(tmp_path / 'stage2-again' / 'left.json', encoding='utf-8') as stream:
+        assert json.load(stream)['initialised_from'] == lineage
     source = torch.load(checkpoint, weights_only=False)['actor']
     staged = torch.load(tmp_path / 'ck' / 'stage2' / 'latest.pt', weights_only=False)['actor']
     for key, value in source.items():

@@ -601,9 +601,13 @@ def run(argv=None):
     noise = OrnsteinUhlenbeck((config.num_envs, num_vessels, 2), config.ou_mu,
                               config.ou_theta, config.ou_sigma, rng)
 
-    # The metadata of a curriculum stage names the run it started from.
+    # The metadata of a curriculum stage names the run it started from. A stage's own
+    # checkpoint keeps that record, so resuming or re-exporting it needs only that file
+    # (checkpoints written before session 5 lack it and read the source again).
     lineage = {}
-    if config.init_from:
+    if checkpoint is not None and 'lineage' in checkpoint:
+        lineage = checkpoint['lineage']
+    elif config.init_from:
         lineage = load_networks(config, (actor, critic, actor_target, critic_target),
                                 load=checkpoint is None)
         if checkpoint is None:
@@ -646,7 +650,7 @@ def run(argv=None):
             'actor_opt': actor_optimizer.state_dict(),
             'critic_opt': critic_optimizer.state_dict(), 'buffer': buffer.state_dict(),
             'numpy_rng': rng.bit_generator.state, 'torch_rng': generator.get_state(),
-            'torch_global_rng': torch.get_rng_state(),
+            'torch_global_rng': torch.get_rng_state(), 'lineage': lineage,
         }
         tmp = os.path.join(run_dir, 'latest.pt.tmp')
         torch.save(state, tmp)
