@@ -52,11 +52,15 @@ def test_a_killed_follower_is_replaced_by_the_vessel_it_followed(launch, watch):
     victim = graph.policies.pop('usv3')
     victim._signal_group(signal.SIGKILL)
     victim.wait()
-    killed_at = watcher.step
 
     def reattached(vid):
         return [step for step, a in watcher.assignments[vid] if a.follow == 'usv1']
     watcher.spin_until(lambda: reattached('usv4') and reattached('usv5'), graph)
+    # The kill in samples is the first step the simulator got no command of usv3 for (it
+    # answered every step before; final once usv3 is inactive). The watcher's own step lags
+    # the lockstep graph by several samples, so it would date the kill too early.
+    watcher.spin_until(lambda: not watcher.counters()['usv3'].active, graph)
+    killed_at = watcher.counters()['usv3'].commands
     bound = SIM_LOST_AFTER + 2
     for vid, role in (('usv4', 1), ('usv5', 2)):
         step = reattached(vid)[0]
