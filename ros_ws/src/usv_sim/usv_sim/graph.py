@@ -140,7 +140,7 @@ def state_array(msg):
 class StateSubscriptions:
     """Vessel state subscriptions of one process, one DDS reader per topic however many want it.
 
-    Taking a message costs rclpy about 0.15 ms of Python (building the message object), once
+    Taking a message costs rclpy 0.15-0.2 ms of CPU (mostly building the Python message), once
     per reader; in a fleet host the leader's state alone is wanted by its own node and by
     each of its followers. A policy node subscribes through the instance it is given: its
     own (per-vessel process) or the fleet's, shared by every hosted node. The readers belong
@@ -156,9 +156,13 @@ class StateSubscriptions:
         topic = state_topic(vessel_id)
         if topic not in self._readers:
             callbacks = []
-            subscription = self._node.create_subscription(
-                VesselState, topic, lambda msg: [cb(msg) for cb in tuple(callbacks)],
-                STATE_QOS)
+
+            def dispatch(msg):
+                # A copy: a callback may unsubscribe itself or another one.
+                for each in tuple(callbacks):
+                    each(msg)
+            subscription = self._node.create_subscription(VesselState, topic, dispatch,
+                                                          STATE_QOS)
             self._readers[topic] = (subscription, callbacks)
         subscription, callbacks = self._readers[topic]
         callbacks.append(callback)
