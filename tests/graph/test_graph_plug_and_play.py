@@ -49,6 +49,9 @@ def test_a_killed_follower_is_replaced_by_the_vessel_it_followed(launch, watch):
     watcher = watch(graph.formation.ids)
     graph.start_policies()
     watcher.spin_until(lambda: watcher.step >= 20, graph)
+    # (c) is about the samples after the kill; the start-up is test (a)'s. In one run of 32
+    # a follower answered every step but step 0 (a slow start-up match, docs/node_graph.md).
+    before_step, before = watcher.step, watcher.counters()
     victim = graph.policies.pop('usv3')
     victim._signal_group(signal.SIGKILL)
     victim.wait()
@@ -71,8 +74,10 @@ def test_a_killed_follower_is_replaced_by_the_vessel_it_followed(launch, watch):
     counters = watcher.counters()
     assert not counters['usv3'].active
     for vid in ('usv0', 'usv1', 'usv2', 'usv4', 'usv5'):
-        assert counters[vid].missing == 0, f'{counters[vid]}\n{graph.describe()}'
-        assert counters[vid].commands == watcher.step, (vid, counters[vid])
+        assert counters[vid].missing == before[vid].missing, (
+            f'{before[vid]}\n{counters[vid]}\n{graph.describe()}')
+        assert (counters[vid].commands - before[vid].commands
+                == watcher.step - before_step), (vid, before[vid], counters[vid])
     for vid in ('usv4', 'usv5'):
         assert settled(watcher.last_follower_status(vid), 30.0, math.radians(150.0))
 

@@ -154,6 +154,26 @@ def test_smoke_train_exports_working_torchscript(tmp_path):
         train.run(stage + ['--set', 'frozen_roles=[boss]'])
     with pytest.raises(ValueError, match=r'init_from .*hidden = \[32, 32\].*\[16, 16\]'):
         train.run(stage + ['--set', 'hidden=[16, 16]'])
+    # A layout with an added input is refused, unless widened: then the networks start out
+    # computing exactly what the source's did, whatever the new input reads.
+    rate = stage + ['--set', 'follower_layout=relative_rate', '--set', 'run_name=widened']
+    with pytest.raises(ValueError, match=r"follower_layout = 'relative'.*widen_inputs"):
+        train.run(rate)
+    train.run(rate + ['--set', 'widen_inputs=true'])
+    widened = torch.load(tmp_path / 'ck' / 'widened' / 'latest.pt', weights_only=False)
+    assert widened['lineage']['widened_inputs'] == ['followed_turn_rate_rad_s']
+    networks = torch.load(checkpoint, weights_only=False)
+    obs = torch.randn(3, 5, 8)
+    action = torch.rand(3, 5, 2) * 2 - 1
+    for make, key, inputs in ((train.Actor, 'actor', (obs,)),
+                              (train.Critic, 'critic', (obs, action))):
+        args = (torch.ones(3, 1, 2),) if key == 'actor' else ()
+        before, after = make(7, [32, 32], *args), make(8, [32, 32], *args)
+        before.load_state_dict(networks[key])
+        after.load_state_dict(widened[key])
+        with torch.no_grad():
+            torch.testing.assert_close(after(*inputs), before(obs[..., :7], *inputs[1:]),
+                                       rtol=0, atol=0)
 
 
 def test_export_matches_the_trained_ensemble(tmp_path):

@@ -96,6 +96,11 @@ class TrainConfig:
             this run instead of a fresh initialisation (paper: ''), for a second curriculum
             stage on another formation; its replay memory, optimiser state and step count
             are not taken, so this run's schedules start over.
+        widen_inputs: allow ``init_from`` to come from a run whose follower layout's fields
+            are a prefix of ``follower_layout``'s (``'relative'`` -> ``'relative_rate'``):
+            the first-layer weights of the added inputs start at zero, so the networks
+            start out computing exactly what the source's did and learn to use the new
+            inputs from there (paper: no such stage).
         frozen_roles: roles (``'leader'``, ``'left'``, ``'right'``) whose actor and critic
             get no gradient in this run (paper: none): a curriculum stage that teaches the
             followers a new formation keeps the leader it was given, which still explores.
@@ -147,6 +152,7 @@ class TrainConfig:
     slot_distance_range: list = field(default_factory=lambda: [25.0, 50.0])
     slot_angle_deg_range: list = field(default_factory=lambda: [120.0, 165.0])
     init_from: str = ''
+    widen_inputs: bool = False
     frozen_roles: list = field(default_factory=list)
     export_actor: str = 'online'
     learning_starts: int = 1000
@@ -787,7 +793,9 @@ def load_networks(config, networks, load=True):
     """Load ``(actor, critic, actor_target, critic_target)`` from ``config.init_from``.
 
     Returns the source run's name, seed, steps, wall time and config (for the metadata);
-    with ``load`` False (a resumed stage) the networks are left alone.
+    with ``load`` False (a resumed stage) the networks are left alone. With
+    ``config.widen_inputs`` a source trained on a prefix of this run's follower layout is
+    widened by :func:`widen_first_layer`.
 
     Raises:
         ValueError: naming the checkpoint and the field when its networks were trained on
@@ -797,17 +805,44 @@ def load_networks(config, networks, load=True):
         source = torch.load(config.init_from, weights_only=False)
     except (OSError, RuntimeError, EOFError) as error:
         raise ValueError(f'init_from {config.init_from!r}: cannot load ({error})') from None
+    old_fields = mdp.follower_layout(source['config']['follower_layout']).fields
+    new_fields = mdp.follower_layout(config.follower_layout).fields
+    widened = (config.widen_inputs and len(old_fields) < len(new_fields)
+               and new_fields[:len(old_fields)] == old_fields)
     for key in ('follower_layout', 'obs_scale', 'hidden', 'vessels'):
+        if key == 'follower_layout' and widened:
+            continue
         if source['config'][key] != getattr(config, key):
             raise ValueError(f'init_from {config.init_from!r}: trained with {key} = '
-                             f'{source["config"][key]!r}, this run has {getattr(config, key)!r}')
+                             f'{source["config"][key]!r}, this run has {getattr(config, key)!r}'
+                             + (' (widen_inputs needs a layout whose fields start with the '
+                                "source's)" if key == 'follower_layout' else ''))
     if load:
         for module, key in zip(networks, ('actor', 'critic', 'actor_target',
                                           'critic_target')):
-            module.load_state_dict(source[key])
+            state = source[key]
+            if widened:
+                state = widen_first_layer(state, len(old_fields), len(new_fields))
+            module.load_state_dict(state)
     return {'checkpoint': config.init_from, 'run_name': source['config']['run_name'],
             'seed': source['config']['seed'], 'step': source['step'],
-            'training_wall_time_s': round(source['elapsed'], 1), 'config': source['config']}
+            'training_wall_time_s': round(source['elapsed'], 1), 'config': source['config'],
+            **({'widened_inputs': list(new_fields[len(old_fields):])} if widened else {})}
+
+
+def widen_first_layer(state, old_size, new_size):
+    """Copy of an actor's or critic's ``state`` with zero input rows for the added fields.
+
+    The observation occupies the first ``old_size`` inputs of the first layer (the critic's
+    action follows it), so ``new_size - old_size`` zero rows go in after them: the widened
+    network's output does not depend on the new inputs until training moves those weights.
+    """
+    state = dict(state)
+    weight = state['net.0.weight']
+    zeros = weight.new_zeros(weight.shape[0], new_size - old_size, weight.shape[2])
+    state['net.0.weight'] = torch.cat([weight[:, :old_size], zeros, weight[:, old_size:]],
+                                      dim=1)
+    return state
 
 
 def actor_forward_role(actor, role, x):
