@@ -4,7 +4,7 @@
 
     source activate.sh
     python benchmarks/bench_graph.py                       # full: 600 s of realtime
-    python benchmarks/bench_graph.py --duration 60 --steps 300
+    python benchmarks/bench_graph.py --duration 60 --steps 300    # quick
 
 1. Lockstep sim steps per second for 3, 6, 12 and 24 vessels (binary-tree formations: vessel
    i follows vessel (i - 1) // 2, left for odd i), classical controller, with one process per
@@ -15,10 +15,16 @@
 3. Resident memory (VmRSS) of every per-vessel process.
 4. CPU time per sample of the simulator, the manager, the policy processes and this
    benchmark's own monitor node (every run).
+5. The state of the machine around every run: the CPU time of a fixed reference workload just
+   before it (``reference_cpu_ms``; the same work, so a higher figure means a slower machine)
+   and the share of the run's CPU time the hypervisor stole (``steal_share``). On this shared
+   2-core VM the same graph has run 3 times slower in some hours than in others, its CPU time
+   per sample 3 times higher, so a rate means little without them.
 """
 
 import argparse
 import json
+import math
 import os
 from pathlib import Path
 import platform
@@ -93,6 +99,42 @@ def cpu_seconds(pid):
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
+def reference_cpu_ms():
+    """CPU milliseconds of this thread for a fixed pure-Python and small-numpy workload.
+
+    The median of 3 after one untimed round (which pays numpy's first-call costs), and this
+    thread's time only: the monitor's DDS threads are busy with discovery at times and would
+    count in the process's time.
+    """
+    import numpy as np
+
+    weights = np.linspace(-1.0, 1.0, 400 * 300).reshape(400, 300)
+    row = np.linspace(0.0, 1.0, 400)
+    timings = []
+    for _ in range(4):
+        start = time.thread_time()
+        total = 0.0
+        for i in range(60000):
+            total += math.sin(i * 1e-3) * math.cos(i * 2e-3)
+        for _ in range(600):
+            total += float(np.tanh(row @ weights).sum())
+        timings.append((time.thread_time() - start) * 1e3)
+    return round(sorted(timings[1:])[1], 2)
+
+
+def steal_share(start):
+    """Share of all CPU time since ``start`` (a :func:`cpu_ticks` reading) that was stolen."""
+    total, steal = cpu_ticks()
+    return round((steal - start[1]) / max(total - start[0], 1), 3)
+
+
+def cpu_ticks():
+    """``(busy + idle, steal)`` jiffies of all CPUs so far, from /proc/stat."""
+    with open('/proc/stat', encoding='ascii') as stream:
+        values = [int(v) for v in stream.readline().split()[1:]]
+    return sum(values[:8]), values[7]
+
+
 class Monitor:
     """The benchmark's own node: the newest /sim/status and when each step was seen."""
 
@@ -159,6 +201,9 @@ def run_graph(monitor, formation_path, ids, host, mode, steps, controller, durat
                         '-p', f'mode:={mode}', '-p', f'max_steps:={steps}', '-p',
                         'rate_factor:=1.0')
         wait_started(sim, 'simulator: mode=')
+        # A fast graph runs its samples in well under a second: unless the monitor has
+        # matched the simulator's status before the policies start, it can miss the run.
+        monitor.spin_until(lambda: monitor.status is not None, 60.0)
         manager = run.start('usv_sim', 'manager', '--ros-args', '-p',
                             f'formation:={formation_path}')
         wait_started(manager, 'formation manager:')
@@ -187,6 +232,8 @@ def run_graph(monitor, formation_path, ids, host, mode, steps, controller, durat
                            / samples, 3) for name, group in groups.items()}
         seen = monitor.seen
         first = min(k for k in seen if k >= 10)
+        if monitor.status.step - first < 10:
+            raise RuntimeError(f'the monitor saw only samples {sorted(seen)} of the run')
         rate = (monitor.status.step - first) / max(seen[monitor.status.step] - seen[first], 1e-9)
         return monitor.status, rate, memory, cpu
     finally:
@@ -198,7 +245,7 @@ def main():
     parser.add_argument('--duration', type=float, default=600.0,
                         help='realtime run length in seconds (the issue asks for 600); '
                         '0 skips the realtime run')
-    parser.add_argument('--steps', type=int, default=300, help='lockstep samples per run')
+    parser.add_argument('--steps', type=int, default=1000, help='lockstep samples per run')
     parser.add_argument('--sizes', default='3,6,12,24')
     parser.add_argument('--formations', default='',
                         help='comma-separated formation files to run in lockstep as well')
@@ -206,7 +253,12 @@ def main():
                         help='controller of every policy node (ddpg: the actors in models/)')
     parser.add_argument('--out', default=str(ROOT / 'output' / 'bench_graph.json'))
     args = parser.parse_args()
-    os.environ.setdefault('ROS_DOMAIN_ID', '91')
+    if 'ROS_DOMAIN_ID' not in os.environ:
+        # As the tests and the mission runner do: a domain no other run on this machine holds.
+        from usv_tools.domain_lease import lease_domain
+
+        lease = lease_domain('bench_graph')  # held until this process exits
+        os.environ['ROS_DOMAIN_ID'] = str(lease.domain_id)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     monitor = Monitor()
     result = {'machine': {'cpus': os.cpu_count(), 'platform': platform.platform(),
@@ -224,6 +276,8 @@ def main():
         runs.append((ROOT / name, [vessel['id'] for vessel in vessels]))
     for path, ids in runs:
         for host in ('processes', 'fleet'):
+            reference = reference_cpu_ms()
+            ticks = cpu_ticks()
             status, rate, memory, cpu = run_graph(monitor, path, ids, host, 'lockstep',
                                                   args.steps, args.controller)
             missing = sum(c.missing for c in status.vessels)
@@ -231,12 +285,15 @@ def main():
                      'steps': status.step,
                      'steps_per_s': round(rate, 1), 'missing': missing,
                      'rss_mb_per_process': [round(m, 1) for m in memory],
-                     'cpu_ms_per_step': cpu}
+                     'cpu_ms_per_step': cpu, 'reference_cpu_ms': reference,
+                     'steal_share': steal_share(ticks)}
             result['lockstep'].append(entry)
             print(json.dumps(entry), flush=True)
     if args.duration > 0:
         case3 = ROOT / 'params' / 'formations' / 'case3.yaml'
         steps = int(args.duration)
+        reference = reference_cpu_ms()
+        ticks = cpu_ticks()
         status, _, memory, cpu = run_graph(monitor, case3, [f'usv{i}' for i in range(6)],
                                            'processes', 'realtime', steps, args.controller,
                                            args.duration)
@@ -246,7 +303,8 @@ def main():
             'latency_p99_ms': status.latency_p99_ms, 'latency_max_ms': status.latency_max_ms,
             'missed_steps': sum(c.missing for c in status.vessels),
             'rejected': sum(c.rejected_step + c.rejected_nonfinite for c in status.vessels),
-            'rss_mb_per_process': [round(m, 1) for m in memory], 'cpu_ms_per_step': cpu}
+            'rss_mb_per_process': [round(m, 1) for m in memory], 'cpu_ms_per_step': cpu,
+            'reference_cpu_ms': reference, 'steal_share': steal_share(ticks)}
         print(json.dumps(result['realtime']), flush=True)
     result['machine']['load_average_end'] = os.getloadavg()
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
