@@ -67,6 +67,22 @@ def test_slot_option_draws_new_slots_that_the_rewards_use():
     assert paper[~changed].all() and not paper[changed].all(axis=1).any()
 
 
+def test_angle_weight_scales_the_angle_term_of_the_follower_reward():
+    from usv_formation.formation import load_formation
+
+    for weight in (1.0, 3.0):
+        config = train.TrainConfig.from_yaml(None, ['num_envs=4', f'angle_weight={weight}'])
+        formation = load_formation(os.path.join(ROOT, config.formation))
+        envs = train.TrainingFormation(config, formation, LIMITS, np.random.default_rng(5))
+        envs.reset()
+        hold = np.zeros((4, len(formation.vessels)))
+        step = envs.step(hold, hold)
+        assert (np.abs(step.angle_error) > 0.01).all()
+        np.testing.assert_allclose(step.follower_reward,
+                                   -np.abs(step.distance_error / envs.env.distance)
+                                   - weight * np.abs(step.angle_error))
+
+
 def test_smoke_train_exports_working_torchscript(tmp_path):
     out = tmp_path / 'models'
     paths = train.run([
@@ -148,6 +164,8 @@ def test_smoke_train_exports_working_torchscript(tmp_path):
                        '--set', 'smoothness_weight=1.0'])
     smooth = torch.load(tmp_path / 'ck' / 'smooth' / 'latest.pt', weights_only=False)['actor']
     assert not all(torch.equal(frozen[key][1:], smooth[key][1:]) for key in source)
+    with pytest.raises(ValueError, match=r'angle_weight must be > 0, got 0.0'):
+        train.run(stage + ['--set', 'angle_weight=0.0'])
     with pytest.raises(ValueError, match=r'smoothness_weight must be >= 0, got -1.0'):
         train.run(stage + ['--set', 'smoothness_weight=-1.0'])
     with pytest.raises(ValueError, match=r"frozen_roles: unknown role\(s\) \['boss'\]"):

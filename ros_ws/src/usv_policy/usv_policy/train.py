@@ -70,6 +70,8 @@ class TrainConfig:
         obs_scale: fixed multiplier of every observation entry, baked into the export
             (paper: 1); the same for every entry so the layout's units are kept.
         reward_scale: multiplier of every reward before it is learned from (paper: 1).
+        angle_weight: lambda_theta of eq. (24), the weight of a follower's angle error
+            (paper: 1, as lambda_d); the distance weight stays 1.
         heading_weight: a follower's reward of eq. (24) minus ``heading_weight`` times
             ``|wrap(phi_n - phi_m)|`` (paper: 0). Heading alignment is what a rigid
             formation has in steady state; penalising overshoot keeps chains of followers
@@ -140,6 +142,7 @@ class TrainConfig:
     follower_layout: str = 'paper'
     obs_scale: float = 1.0
     reward_scale: float = 1.0
+    angle_weight: float = 1.0
     heading_weight: float = 0.0
     smoothness_weight: float = 0.0
     noise_final: float = 1.0
@@ -356,7 +359,8 @@ class TrainingFormation:
         self.env = BatchFormationEnv(
             formation, limits, config.num_envs,
             EpisodeConfig(max_steps=config.max_steps, goal_tolerance=config.goal_tolerance,
-                          area=tuple(config.area), follower_layout=config.follower_layout),
+                          area=tuple(config.area), follower_layout=config.follower_layout,
+                          angle_weight=config.angle_weight),
             seed=int(rng.integers(2**31)))
         topology = formation.topology()
         self.followers = topology.follower_index
@@ -598,6 +602,8 @@ def run(argv=None):
     # A zero loss weight gives a role zero gradients, so Adam (whose moments start at 0)
     # leaves its parameters exactly as they are.
     role_weight = torch.tensor([0.0 if role in config.frozen_roles else 1.0 for role in ROLES])
+    if config.angle_weight <= 0.0:
+        raise ValueError(f'angle_weight must be > 0, got {config.angle_weight}')
     if config.smoothness_weight < 0.0:
         raise ValueError(f'smoothness_weight must be >= 0, got {config.smoothness_weight}')
     smoothness_weight = config.smoothness_weight * role_weight * torch.tensor(
