@@ -180,7 +180,6 @@ def test_smoke_train_exports_working_torchscript(tmp_path):
     train.run(rate + ['--set', 'widen_inputs=true'])
     widened = torch.load(tmp_path / 'ck' / 'widened' / 'latest.pt', weights_only=False)
     assert widened['lineage']['widened_inputs'] == ['followed_turn_rate_rad_s']
-    networks = torch.load(checkpoint, weights_only=False)
     obs = torch.randn(3, 5, 8)
     action = torch.rand(3, 5, 2) * 2 - 1
     for make, key, inputs in ((train.Actor, 'actor', (obs,)),

@@ -140,8 +140,8 @@ def state_array(msg):
 class StateSubscriptions:
     """Vessel state subscriptions of one process, one DDS reader per topic however many want it.
 
-    Taking a message costs rclpy 0.15-0.2 ms of CPU (mostly building the Python message), once
-    per reader; in a fleet host the leader's state alone is wanted by its own node and by
+    Taking a message costs rclpy 0.075-0.23 ms of CPU (by the hour of our shared machine),
+    once per reader; in a fleet host the leader's state alone is wanted by its own node and by
     each of its followers. A policy node subscribes through the instance it is given: its
     own (per-vessel process) or the fleet's, shared by every hosted node. The readers belong
     to the instance's node.
