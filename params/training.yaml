@@ -33,6 +33,7 @@ updates_per_step: 1        # fused updates of all roles per batched step (paper:
 follower_layout: relative  # no absolute headings, no wrap at +-pi (paper: 'paper', eq. 17)
 obs_scale: 5.0             # fixed input gain, baked into the exported actors (paper: 1)
 reward_scale: 1.0          # (paper: 1)
+turn_feedforward: false    # follower turn = followed vessel's turn rate + actor (paper: actor)
 angle_weight: 1.0          # lambda_theta of eq. (24) (paper: 1, as lambda_d)
 heading_weight: 0.0        # extra -w |wrap(phi_n - phi_m)| follower reward (paper: 0)
 smoothness_weight: 0.0     # followers' actor loss + w |mu(s_t) - mu(s_t+1)|^2 (CAPS; paper: 0)

@@ -215,6 +215,43 @@ def test_export_matches_the_trained_ensemble(tmp_path):
                                    rtol=1e-5, atol=1e-7)
 
 
+def test_turn_feedforward_is_the_same_in_training_and_in_the_export(tmp_path):
+    from usv_formation import mdp
+    layout = mdp.follower_layout('relative_rate')
+    config = train.TrainConfig(follower_layout='relative_rate', turn_feedforward=True)
+    index = train.turn_feedforward_index(config, layout)
+    assert layout.fields[index] == 'followed_turn_rate_rad_s'
+    with pytest.raises(ValueError, match=r"turn_feedforward needs .*'relative' has none"):
+        train.turn_feedforward_index(config, mdp.follower_layout('relative'))
+    assert train.turn_feedforward_index(train.TrainConfig(), layout) == -1
+    mask = torch.tensor([[[0.0, 1.0]], [[1.0, 1.0]], [[1.0, 1.0]]])
+    actor = train.Actor(8, [16, 16], mask)
+    scale = torch.full((3, 8), 2.0)
+    scale[0, 1:] = 0.0
+    train.export_actors(actor, config, scale, (mdp.LEADER_LAYOUT, layout, layout), LIMITS,
+                        str(tmp_path))
+    actors = load_actors(str(tmp_path), 'relative_rate', LIMITS)
+    assert actors['left'].metadata['turn_rate_feedforward'] == 'followed_turn_rate_rad_s'
+    assert actors['leader'].metadata['turn_rate_feedforward'] is None
+    # One formation of a leader and four left followers; the turn rates read in their
+    # observations run past the bound, so the clipping is exercised too.
+    obs = torch.randn(1, 4, 8)
+    obs[..., index] = torch.linspace(-0.2, 0.2, 4)
+    with torch.no_grad():
+        normalised = actor(obs.expand(3, 4, 8) * scale[:, None])[train.LEFT][None]
+    vessel_scale = train.action_scale(LIMITS)[[train.LEADER] + [train.LEFT] * 4].numpy()
+    stepped = train.physical_action(
+        np.concatenate([np.zeros((1, 1, 2)), normalised.numpy()], axis=1), vessel_scale,
+        obs.numpy(), np.arange(1, 5), index, LIMITS.follower_turn_rate_max)[0, 1:]
+    exported = actors['left'](obs[0].numpy())
+    np.testing.assert_allclose(exported, stepped, rtol=1e-5, atol=1e-7)
+    without = normalised[0].numpy() * vessel_scale[1:]
+    assert not np.allclose(exported[:, 1], without[:, 1])
+    assert np.all(np.abs(exported[:, 1]) <= LIMITS.follower_turn_rate_max * (1 + 1e-6))
+    assert torch.jit.load(str(tmp_path / 'right.pt')).feedforward_index == index
+    assert torch.jit.load(str(tmp_path / 'leader.pt')).feedforward_index == -1
+
+
 def test_evaluator_json_schema(tmp_path):
     out = tmp_path / 'eval.json'
     code = evaluate.main([

@@ -37,10 +37,16 @@ class ExportedActor(nn.Module):
 
     ``obs_scale`` multiplies the observation (fixed input normalisation), ReLU hidden
     layers follow, and ``tanh`` times ``action_bound`` gives the action in physical units.
+    With ``feedforward_index`` >= 0 (training option ``turn_feedforward``), the raw
+    observation entry at that index (the followed vessel's turn rate, rad/s) is added to
+    the last action entry (the turn rate), and the sum is clipped to its bound.
     """
 
-    def __init__(self, weights, biases, obs_scale, action_bound):
+    feedforward_index: int
+
+    def __init__(self, weights, biases, obs_scale, action_bound, feedforward_index=-1):
         super().__init__()
+        self.feedforward_index = feedforward_index
         layers = []
         for i, (weight, bias) in enumerate(zip(weights, biases)):
             linear = nn.Linear(weight.shape[0], weight.shape[1])
@@ -56,7 +62,13 @@ class ExportedActor(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """Map raw observations to physical actions (same leading shape)."""
-        return torch.tanh(self.net(obs * self.obs_scale)) * self.action_bound
+        action = torch.tanh(self.net(obs * self.obs_scale)) * self.action_bound
+        if self.feedforward_index < 0:
+            return action
+        bound = self.action_bound[-1]
+        index = self.feedforward_index
+        turn = torch.clamp(action[..., -1:] + obs[..., index:index + 1], -bound, bound)
+        return torch.cat([action[..., :-1], turn], dim=-1)
 
 
 def model_role(vessel_role):

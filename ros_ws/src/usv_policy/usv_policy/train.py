@@ -51,6 +51,8 @@ ACTIONS = {
 METADATA_VERSION = 1
 # What --resume and --export-only may change of a checkpoint's config: where and what to export.
 EXPORT_OPTIONS = ('export_dir', 'export_actor')
+# The observation entry option turn_feedforward adds to a follower's turn rate.
+FEEDFORWARD_FIELD = 'followed_turn_rate_rad_s'
 
 
 @dataclass
@@ -70,6 +72,13 @@ class TrainConfig:
         obs_scale: fixed multiplier of every observation entry, baked into the export
             (paper: 1); the same for every entry so the layout's units are kept.
         reward_scale: multiplier of every reward before it is learned from (paper: 1).
+        turn_feedforward: a follower's turn rate is the followed vessel's turn rate over
+            the last sample plus the actor's output, clipped to the bound (paper: the
+            actor's output alone); needs a layout with ``followed_turn_rate_rad_s``. A
+            rigid formation turns every vessel at the same rate, so the actor learns only
+            the correction, where a policy that must produce the whole rate keeps an angle
+            error in a sustained turn (a proportional law following a ramp). Baked into the
+            exported module.
         angle_weight: lambda_theta of eq. (24), the weight of a follower's angle error
             (paper: 1, as lambda_d); the distance weight stays 1.
         heading_weight: a follower's reward of eq. (24) minus ``heading_weight`` times
@@ -142,6 +151,7 @@ class TrainConfig:
     follower_layout: str = 'paper'
     obs_scale: float = 1.0
     reward_scale: float = 1.0
+    turn_feedforward: bool = False
     angle_weight: float = 1.0
     heading_weight: float = 0.0
     smoothness_weight: float = 0.0
@@ -469,8 +479,9 @@ def export_actors(actor, config, obs_scale, layouts, limits, out_dir, extra=None
         weights[0] = weights[0][:layout.size]
         weights[-1] = weights[-1][:, keep]
         biases[-1] = biases[-1][keep]
+        feedforward_index = -1 if r == LEADER else turn_feedforward_index(config, layout)
         module = ExportedActor(weights, biases, obs_scale[r, :layout.size].clone(),
-                               bounds[r, keep].clone())
+                               bounds[r, keep].clone(), feedforward_index)
         with warnings.catch_warnings():
             # TorchScript is deprecated in torch 2.13 but is the format the nodes load.
             warnings.simplefilter('ignore', DeprecationWarning)
@@ -483,6 +494,8 @@ def export_actors(actor, config, obs_scale, layouts, limits, out_dir, extra=None
             'observation_layout': layout.as_dict() | {'size': layout.size},
             'actions': [{'name': n, 'unit': u, 'min': -float(b), 'max': float(b)}
                         for (n, u), b in zip(ACTIONS[role], bounds[r, keep].tolist())],
+            'turn_rate_feedforward': (layout.fields[feedforward_index]
+                                      if feedforward_index >= 0 else None),
             'vessel_limits': dataclasses.asdict(limits),
             'training_config': dataclasses.asdict(config),
             'seed': config.seed,
@@ -495,6 +508,35 @@ def export_actors(actor, config, obs_scale, layouts, limits, out_dir, extra=None
             stream.write('\n')
         paths[role] = path
     return paths
+
+
+def turn_feedforward_index(config, layout):
+    """Index of the followed vessel's turn rate in ``layout`` (option ``turn_feedforward``).
+
+    Returns -1 with the option off; raises ``ValueError`` if the layout lacks that input.
+    """
+    if not config.turn_feedforward:
+        return -1
+    if FEEDFORWARD_FIELD not in layout.fields:
+        raise ValueError(f'turn_feedforward needs a follower layout with {FEEDFORWARD_FIELD!r}'
+                         f" (e.g. 'relative_rate'); {layout.name!r} has none")
+    return layout.fields.index(FEEDFORWARD_FIELD)
+
+
+def physical_action(normalised, vessel_scale, follower_observation, followers,
+                    feedforward_index, turn_rate_max):
+    """Normalised actions ``(K, N, 2)`` -> the physical ``[accel, turn_rate]`` stepped.
+
+    ``vessel_scale`` ``(N, 2)`` holds each vessel's bounds; with ``feedforward_index`` >= 0
+    (option ``turn_feedforward``) each follower's turn rate gains that entry of its raw
+    observation ``follower_observation`` ``(K, F, D)`` (``followers``: their vessel
+    indices) and is clipped to ``turn_rate_max``, as the exported module does.
+    """
+    physical = normalised * vessel_scale
+    if feedforward_index >= 0:
+        turn = physical[:, followers, 1] + follower_observation[..., feedforward_index]
+        physical[:, followers, 1] = np.clip(turn, -turn_rate_max, turn_rate_max)
+    return physical
 
 
 def action_scale(limits):
@@ -602,6 +644,7 @@ def run(argv=None):
     # A zero loss weight gives a role zero gradients, so Adam (whose moments start at 0)
     # leaves its parameters exactly as they are.
     role_weight = torch.tensor([0.0 if role in config.frozen_roles else 1.0 for role in ROLES])
+    feedforward_index = turn_feedforward_index(config, follower_layout)
     if config.angle_weight <= 0.0:
         raise ValueError(f'angle_weight must be > 0, got {config.angle_weight}')
     if config.smoothness_weight < 0.0:
@@ -705,7 +748,9 @@ def run(argv=None):
         normalised[:, 0, 0] = 0.0
         vessel_scale = np.concatenate([scale[LEADER].numpy()[None],
                                        scale[follower_role].numpy()])
-        physical = normalised * vessel_scale
+        physical = physical_action(normalised, vessel_scale, observation.followers,
+                                   envs.followers, feedforward_index,
+                                   limits.follower_turn_rate_max)
         transition = envs.step(physical[..., 0], physical[..., 1])
 
         # Store: bootstrap from final_observation; only a reached goal stops the return.
