@@ -164,6 +164,26 @@ def test_smoke_train_exports_working_torchscript(tmp_path):
                        '--set', 'smoothness_weight=1.0'])
     smooth = torch.load(tmp_path / 'ck' / 'smooth' / 'latest.pt', weights_only=False)['actor']
     assert not all(torch.equal(frozen[key][1:], smooth[key][1:]) for key in source)
+    # TD3's delayed policy update: with a delay longer than the run only the critics learn;
+    # target policy smoothing changes what they learn.
+    train.run(stage + ['--set', 'learning_starts=32', '--set', 'batch_size=32',
+                       '--set', 'run_name=delayed', '--set', 'policy_delay=1000000'])
+    delayed = torch.load(tmp_path / 'ck' / 'delayed' / 'latest.pt', weights_only=False)
+    for key, value in source.items():
+        assert torch.equal(value, delayed['actor'][key]), key
+    plain_critic = torch.load(checkpoint, weights_only=False)['critic']
+    assert not all(torch.equal(plain_critic[key], delayed['critic'][key])
+                   for key in plain_critic)
+    train.run(stage + ['--set', 'learning_starts=32', '--set', 'batch_size=32',
+                       '--set', 'run_name=smoothed', '--set', 'policy_delay=1000000',
+                       '--set', 'target_noise=0.2'])
+    smoothed = torch.load(tmp_path / 'ck' / 'smoothed' / 'latest.pt', weights_only=False)
+    assert not all(torch.equal(delayed['critic'][key], smoothed['critic'][key])
+                   for key in plain_critic)
+    with pytest.raises(ValueError, match=r'policy_delay must be >= 1, got 0'):
+        train.run(stage + ['--set', 'policy_delay=0'])
+    with pytest.raises(ValueError, match=r'target_noise must be >= 0 .* got -0.1 and 0.5'):
+        train.run(stage + ['--set', 'target_noise=-0.1'])
     with pytest.raises(ValueError, match=r'angle_weight must be > 0, got 0.0'):
         train.run(stage + ['--set', 'angle_weight=0.0'])
     with pytest.raises(ValueError, match=r'smoothness_weight must be >= 0, got -1.0'):

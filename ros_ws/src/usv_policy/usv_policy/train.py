@@ -68,6 +68,13 @@ class TrainConfig:
     Departures (named, each argued in ``models/TRAINING.md``):
         num_envs: parallel formations stepped together (paper: 1).
         updates_per_step: gradient updates per batched env step (paper: 1).
+        target_noise, target_noise_clip: Gaussian noise of standard deviation
+            ``target_noise``, clipped to +-``target_noise_clip``, added to the target
+            actor's normalised action in the critic's target (paper: 0; TD3's target policy
+            smoothing, Fujimoto et al. 2018), so the critic cannot fit a narrow peak that
+            the actor then chases from one sample to the next.
+        policy_delay: the actors and all target networks are updated once every
+            ``policy_delay`` critic updates (paper: 1; TD3's delayed policy update).
         follower_layout: observation layout of the followers (paper: ``'paper'``).
         obs_scale: fixed multiplier of every observation entry, baked into the export
             (paper: 1); the same for every entry so the layout's units are kept.
@@ -148,6 +155,9 @@ class TrainConfig:
     area: list = field(default_factory=lambda: [0.0, 0.0, 500.0, 500.0])
     num_envs: int = 1
     updates_per_step: int = 1
+    target_noise: float = 0.0
+    target_noise_clip: float = 0.5
+    policy_delay: int = 1
     follower_layout: str = 'paper'
     obs_scale: float = 1.0
     reward_scale: float = 1.0
@@ -647,6 +657,11 @@ def run(argv=None):
     feedforward_index = turn_feedforward_index(config, follower_layout)
     if config.angle_weight <= 0.0:
         raise ValueError(f'angle_weight must be > 0, got {config.angle_weight}')
+    if config.target_noise < 0.0 or config.target_noise_clip <= 0.0:
+        raise ValueError(f'target_noise must be >= 0 and target_noise_clip > 0, got '
+                         f'{config.target_noise} and {config.target_noise_clip}')
+    if config.policy_delay < 1:
+        raise ValueError(f'policy_delay must be >= 1, got {config.policy_delay}')
     if config.smoothness_weight < 0.0:
         raise ValueError(f'smoothness_weight must be >= 0, got {config.smoothness_weight}')
     smoothness_weight = config.smoothness_weight * role_weight * torch.tensor(
@@ -788,20 +803,30 @@ def run(argv=None):
             err_angle[done] = 0.0
             noise.reset(done)
 
-        # Learn: one fused DDPG update of all three roles per iteration.
+        # Learn: fused DDPG updates of all three roles (critics; actors and targets every
+        # policy_delay-th).
         if buffer.size.min() >= max(config.learning_starts, config.batch_size):
             for _ in range(config.updates_per_step):
                 obs, act, rew, next_obs, term = buffer.sample(config.batch_size, generator)
                 obs = obs * obs_scale[:, None]
                 next_obs = next_obs * obs_scale[:, None]
                 with torch.no_grad():
-                    next_q = critic_target(next_obs, actor_target(next_obs))
+                    next_action = actor_target(next_obs)
+                    if config.target_noise:
+                        smoothing = (torch.randn(next_action.shape, generator=generator)
+                                     * config.target_noise).clamp(-config.target_noise_clip,
+                                                                  config.target_noise_clip)
+                        next_action = (next_action + smoothing).clamp(-1.0, 1.0) * mask
+                    next_q = critic_target(next_obs, next_action)
                     q_target = rew + config.gamma * (1.0 - term) * next_q
                 critic_loss = ((critic(obs, act) - q_target).pow(2).mean(dim=(1, 2))
                                * role_weight).sum()
                 critic_optimizer.zero_grad(set_to_none=True)
                 critic_loss.backward()
                 critic_optimizer.step()
+                updates += 1
+                if updates % config.policy_delay:
+                    continue
                 policy_action = actor(obs)
                 actor_loss = -(critic(obs, policy_action).mean(dim=(1, 2)) * role_weight).sum()
                 if config.smoothness_weight:
@@ -812,7 +837,6 @@ def run(argv=None):
                 actor_optimizer.step()
                 with torch.no_grad():
                     torch._foreach_lerp_(target, online, config.tau)
-                updates += 1
 
         now = time.monotonic()
         if now - last_log >= config.log_every_s or step == config.total_steps - 1:
