@@ -67,6 +67,21 @@ def test_slot_option_draws_new_slots_that_the_rewards_use():
     assert paper[~changed].all() and not paper[changed].all(axis=1).any()
 
 
+def test_team_weight_credits_a_follower_with_the_rewards_of_its_followers():
+    from usv_formation.formation import load_formation
+
+    config = train.TrainConfig.from_yaml(None, ['num_envs=2'])
+    formation = load_formation(os.path.join(ROOT, 'params', 'formations', 'training_deep.yaml'))
+    envs = train.TrainingFormation(config, formation, LIMITS, np.random.default_rng(5))
+    ids = [formation.vessels[i].id for i in envs.followers]
+    pairs = {(ids[i], ids[j]) for i, j in zip(*np.nonzero(envs.followed_by))}
+    # usv1 and usv2 follow the leader, who learns from its own reward only.
+    assert pairs == {('usv1', 'usv3'), ('usv2', 'usv4'), ('usv3', 'usv5'), ('usv4', 'usv6')}
+    reward = np.array([[-1.0, -2.0, -3.0, -4.0, -5.0, -6.0]] * 2)
+    np.testing.assert_allclose(envs.team_reward(reward, 0.5),
+                               [[-2.5, -4.0, -5.5, -7.0, -5.0, -6.0]] * 2)
+
+
 def test_angle_weight_scales_the_angle_term_of_the_follower_reward():
     from usv_formation.formation import load_formation
 
@@ -180,6 +195,8 @@ def test_smoke_train_exports_working_torchscript(tmp_path):
     smoothed = torch.load(tmp_path / 'ck' / 'smoothed' / 'latest.pt', weights_only=False)
     assert not all(torch.equal(delayed['critic'][key], smoothed['critic'][key])
                    for key in plain_critic)
+    with pytest.raises(ValueError, match=r'team_weight must be >= 0, got -1.0'):
+        train.run(stage + ['--set', 'team_weight=-1.0'])
     with pytest.raises(ValueError, match=r'policy_delay must be >= 1, got 0'):
         train.run(stage + ['--set', 'policy_delay=0'])
     with pytest.raises(ValueError, match=r'target_noise must be >= 0 .* got -0.1 and 0.5'):

@@ -92,6 +92,11 @@ class TrainConfig:
             ``|wrap(phi_n - phi_m)|`` (paper: 0). Heading alignment is what a rigid
             formation has in steady state; penalising overshoot keeps chains of followers
             from amplifying each other's heading swings.
+        team_weight: a follower learns from its reward of eq. (24) plus ``team_weight``
+            times the sum of the rewards of the followers that follow it (paper: 0). Its
+            heading sets their slots, so a heading swing of a vessel that is catching up
+            moves every slot behind it; the term makes that cost visible to the vessel
+            that causes it. The Fig. 10 statistics keep eq. (24).
         smoothness_weight: the followers' actor loss plus ``smoothness_weight`` times the
             mean squared change of their normalised action from one sample to the next,
             ``|mu(s_t) - mu(s_t+1)|^2`` over replayed transitions (paper: 0; the temporal
@@ -164,6 +169,7 @@ class TrainConfig:
     turn_feedforward: bool = False
     angle_weight: float = 1.0
     heading_weight: float = 0.0
+    team_weight: float = 0.0
     smoothness_weight: float = 0.0
     noise_final: float = 1.0
     lr_final: float = 1.0
@@ -386,6 +392,9 @@ class TrainingFormation:
         self.followers = topology.follower_index
         side = topology.side[self.followers]
         self.follower_role = np.where(side > 0, LEFT, RIGHT)
+        # followed_by[i, j] = 1 where follower j follows follower i (option team_weight).
+        self.followed_by = (topology.followed[self.followers][None, :]
+                            == self.followers[:, None]).astype(float)
         self.bounds = kinematics.action_bounds(topology.is_leader, limits)
         self.num_vessels = len(formation.vessels)
         self.paper_distance = self.env.distance[0].copy()
@@ -430,6 +439,10 @@ class TrainingFormation:
     def _randomize(self, mask):
         self._new_slots(mask)
         self._jitter(mask)
+
+    def team_reward(self, follower_reward, weight):
+        """``(K, F)`` rewards plus ``weight`` x the rewards of each one's own followers."""
+        return follower_reward + weight * (follower_reward @ self.followed_by.T)
 
     def reset(self):
         """Reset every copy; return the observation."""
@@ -662,6 +675,8 @@ def run(argv=None):
                          f'{config.target_noise} and {config.target_noise_clip}')
     if config.policy_delay < 1:
         raise ValueError(f'policy_delay must be >= 1, got {config.policy_delay}')
+    if config.team_weight < 0.0:
+        raise ValueError(f'team_weight must be >= 0, got {config.team_weight}')
     if config.smoothness_weight < 0.0:
         raise ValueError(f'smoothness_weight must be >= 0, got {config.smoothness_weight}')
     smoothness_weight = config.smoothness_weight * role_weight * torch.tensor(
@@ -774,6 +789,8 @@ def run(argv=None):
         buffer.add(LEADER, inputs[LEADER], normalised[:, 0], transition.leader_reward
                    * config.reward_scale, final_inputs[LEADER], terminated)
         follower_reward = transition.follower_reward
+        if config.team_weight:
+            follower_reward = envs.team_reward(follower_reward, config.team_weight)
         if config.heading_weight:
             follower_reward = follower_reward - config.heading_weight * np.abs(
                 relative_heading(transition.final_observation.followers, follower_layout))
