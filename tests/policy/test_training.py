@@ -195,20 +195,16 @@ def test_smoke_train_exports_working_torchscript(tmp_path):
     smoothed = torch.load(tmp_path / 'ck' / 'smoothed' / 'latest.pt', weights_only=False)
     assert not all(torch.equal(delayed['critic'][key], smoothed['critic'][key])
                    for key in plain_critic)
-    with pytest.raises(ValueError, match=r'team_weight must be >= 0, got -1.0'):
-        train.run(stage + ['--set', 'team_weight=-1.0'])
-    with pytest.raises(ValueError, match=r'policy_delay must be >= 1, got 0'):
-        train.run(stage + ['--set', 'policy_delay=0'])
-    with pytest.raises(ValueError, match=r'target_noise must be >= 0 .* got -0.1 and 0.5'):
-        train.run(stage + ['--set', 'target_noise=-0.1'])
-    with pytest.raises(ValueError, match=r'angle_weight must be > 0, got 0.0'):
-        train.run(stage + ['--set', 'angle_weight=0.0'])
-    with pytest.raises(ValueError, match=r'smoothness_weight must be >= 0, got -1.0'):
-        train.run(stage + ['--set', 'smoothness_weight=-1.0'])
-    with pytest.raises(ValueError, match=r"frozen_roles: unknown role\(s\) \['boss'\]"):
-        train.run(stage + ['--set', 'frozen_roles=[boss]'])
-    with pytest.raises(ValueError, match=r'init_from .*hidden = \[32, 32\].*\[16, 16\]'):
-        train.run(stage + ['--set', 'hidden=[16, 16]'])
+    for override, message in (
+            ('team_weight=-1.0', r'team_weight must be >= 0, got -1.0'),
+            ('policy_delay=0', r'policy_delay must be >= 1, got 0'),
+            ('target_noise=-0.1', r'target_noise must be >= 0 .* got -0.1 and 0.5'),
+            ('angle_weight=0.0', r'angle_weight must be > 0, got 0.0'),
+            ('smoothness_weight=-1.0', r'smoothness_weight must be >= 0, got -1.0'),
+            ('frozen_roles=[boss]', r"frozen_roles: unknown role\(s\) \['boss'\]"),
+            ('hidden=[16, 16]', r'init_from .*hidden = \[32, 32\].*\[16, 16\]')):
+        with pytest.raises(ValueError, match=message):
+            train.run(stage + ['--set', override])
     # A layout with an added input is refused, unless widened: then the networks start out
     # computing exactly what the source's did, whatever the new input reads.
     rate = stage + ['--set', 'follower_layout=relative_rate', '--set', 'run_name=widened']
