@@ -186,7 +186,7 @@ def test_smoke_train_exports_working_torchscript(tmp_path):
     delayed = torch.load(tmp_path / 'ck' / 'delayed' / 'latest.pt', weights_only=False)
     for key, value in source.items():
         assert torch.equal(value, delayed['actor'][key]), key
-    plain_critic = torch.load(checkpoint, weights_only=False)['critic']
+    plain_critic = networks['critic']
     assert not all(torch.equal(plain_critic[key], delayed['critic'][key])
                    for key in plain_critic)
     train.run(stage + ['--set', 'learning_starts=32', '--set', 'batch_size=32',
