@@ -84,5 +84,14 @@ def test_bad_requests_are_refused_and_every_node_survives(launch, watch, ros_har
     counters = watcher.counters()
     assert (counters['usv0'].rejected_nonfinite, counters['usv0'].commands) == (1, 1)
     assert (counters['usv2'].rejected_step, counters['usv2'].commands) == (1, 1)
+    # A policy node answers a republished state again (its first answer may have been lost):
+    # the repeat of an accepted command is dropped unseen, any other late one is counted.
+    publishers['usv0'].publish(VesselCommand(id='usv0', step=0))
+    publishers['usv0'].publish(VesselCommand(id='usv0', step=0, turn_rate=0.01))
+    for vid in ('usv0', 'usv2'):
+        publishers[vid].publish(VesselCommand(id=vid, step=1))
+    watcher.spin_until(lambda: watcher.step >= 2, graph)
+    counters = watcher.counters()
+    assert (counters['usv0'].rejected_step, counters['usv0'].commands) == (1, 2)
     assert graph.alive(), graph.describe()
     assert 'Traceback' not in graph.describe()

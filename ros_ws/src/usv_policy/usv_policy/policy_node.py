@@ -2,8 +2,9 @@
 
 One node class serves every role, because the role is the manager's to give and may change
 at runtime (``/formation/set_formation``): the node answers each of its own ``/<id>/state``
-samples ``k`` with exactly one ``/<id>/cmd`` stamped with step ``k``, computed from its own
-state and the followed vessel's state of the same step (the leader: its goal), with
+samples ``k`` with one ``/<id>/cmd`` stamped with step ``k`` (sent again, unchanged, when the
+simulator republishes that state, since the first copy may have been lost), computed from its
+own state and the followed vessel's state of the same step (the leader: its goal), with
 :func:`usv_policy.rollout.vessel_command` and the actor loader of the offline evaluator
 (``controller:=ddpg``) or the core's classical baseline (``controller:=classical``).
 
@@ -169,6 +170,7 @@ class PolicyNode(Node):
         self._degraded = None
         self._controller_error = None
         self._cmd_pub = None
+        self._last_command = None
         self._unsubscribe_followed = None
         self._assignment_sub = None
         self._join_requested = False
@@ -305,7 +307,13 @@ class PolicyNode(Node):
 
     # --- samples -> commands ------------------------------------------------------------------
     def _on_own_state(self, msg):
-        if msg.step <= self.answered:
+        if msg.step == self.answered and self._last_command is not None:
+            # The simulator republishes a step's states while it still waits for commands of
+            # that step. Ours may be the one it lacks: a command published before the
+            # simulator's reader matched is lost, that reader being VOLATILE. So answer again.
+            self._cmd_pub.publish(self._last_command)
+            return
+        if msg.step < self.answered:
             return
         self.own[msg.step] = (graph.state_array(msg), msg.header.stamp)
         self._answer(msg.step)
@@ -388,6 +396,7 @@ class PolicyNode(Node):
         msg.header.stamp = stamp
         msg.header.frame_id = 'map'
         self._cmd_pub.publish(msg)
+        self._last_command = msg
         self.commands_sent += 1
         self.answered = step
         self._waiting_for = None

@@ -14,10 +14,12 @@ every ``resend_period`` so that a node whose subscriptions matched late still ge
 Realtime: one sample every ``1 / rate_factor`` wall seconds with the commands that arrived
 for the current step. A vessel without a command for a sample holds heading and speed
 (counted as missing); after ``lost_after`` such samples in a row it is declared lost and no
-longer published. Commands for another step or with a non-finite action are refused and
-counted, never integrated. The run ends when the leader is within ``goal_tolerance`` of the
-goal or after ``max_steps``; the node then logs a summary, publishes a last ``/sim/status``
-with ``done`` set, and stays up until it is shut down.
+longer published. A repeat of a vessel's last accepted command (a policy node answers a
+republished state again) is dropped silently; other commands for another step or with a
+non-finite action are refused and counted, never integrated. The run ends when the leader
+is within ``goal_tolerance`` of the goal or after ``max_steps``; the node then logs a
+summary, publishes a last ``/sim/status`` with ``done`` set, and stays up until it is shut
+down.
 """
 
 import math
@@ -59,6 +61,7 @@ class _Vessel:
         self.active = True
         self.synced = False
         self.pending = None
+        self.accepted = None
         self.published_at = None
         self.streak = 0
         self.counters = VesselCounters(id=vessel_id, active=True)
@@ -276,6 +279,11 @@ class SimulatorNode(Node):
         if self.done or not vessel.active:
             return
         counters = vessel.counters
+        answer = (msg.step, msg.acceleration, msg.turn_rate, msg.safe_fallback)
+        if msg.id == vessel_id and answer == vessel.accepted:
+            # The same answer again: the policy node re-sends it when a republished state
+            # of a step it answered arrives, in case the first copy was lost.
+            return
         if msg.step != self.step or vessel.pending is not None or msg.id != vessel_id:
             counters.rejected_step += 1
             why = (f'id {msg.id!r} on the topic of {vessel_id!r}' if msg.id != vessel_id
@@ -295,6 +303,7 @@ class SimulatorNode(Node):
         if vessel.synced and vessel.published_at is not None:
             self.latencies.add((time.monotonic() - vessel.published_at) * 1e3)
         vessel.pending = (msg.acceleration, msg.turn_rate, msg.safe_fallback)
+        vessel.accepted = answer
         vessel.synced = True
         self._maybe_advance()
 
