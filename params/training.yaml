@@ -33,6 +33,7 @@ updates_per_step: 1        # fused updates of all roles per batched step (paper:
 target_noise: 0.0          # TD3 target policy smoothing, std in normalised units (paper: 0)
 target_noise_clip: 0.5     # ... clipped to +-this
 policy_delay: 1            # actor and target updates every N critic updates (paper: 1; TD3: 2)
+n_step: 1                  # critic targets from N-sample returns (paper: 1; D4PG: 5)
 follower_layout: relative  # no absolute headings, no wrap at +-pi (paper: 'paper', eq. 17)
 obs_scale: 5.0             # fixed input gain, baked into the exported actors (paper: 1)
 reward_scale: 1.0          # (paper: 1)

@@ -82,6 +82,28 @@ def test_team_weight_credits_a_follower_with_the_rewards_of_its_followers():
                                [[-2.5, -4.0, -5.5, -7.0, -5.0, -6.0]] * 2)
 
 
+def test_n_step_returns_sum_the_rewards_of_an_episode_and_no_further():
+    gamma = 0.5
+    returns = train.NStepReturns(3, gamma)
+    rewards = np.array([[1.0, 1.0], [2.0, 10.0], [4.0, 100.0], [8.0, 1000.0]])
+    # Row 0's episode ends (reached) at sample 1; row 1's goes on.
+    done = np.array([[False, False], [True, False], [False, False], [False, False]])
+    out = []
+    for t in range(4):
+        obs = np.array([[10.0 * t], [10.0 * t + 1.0]])
+        batch = returns.add(obs, obs + 0.5, rewards[t], obs + 10.0, done[t], done[t])
+        out.append(None if batch is None else [column.tolist() for column in batch])
+    assert out[0] is None
+    # Ended: the one-sample transition of sample 1 and the two-sample one from sample 0.
+    assert out[1] == [[[10.0], [0.0]], [[10.5], [0.5]], [2.0, 1.0 + gamma * 2.0],
+                      [[20.0], [20.0]], [True, True], [gamma, gamma ** 2]]
+    # Row 1: three rewards each from samples 0 and 1; row 0's new episode is still short.
+    assert out[2] == [[[1.0]], [[1.5]], [1.0 + gamma * 10.0 + gamma ** 2 * 100.0], [[31.0]],
+                      [False], [gamma ** 3]]
+    assert out[3] == [[[11.0]], [[11.5]], [10.0 + gamma * 100.0 + gamma ** 2 * 1000.0],
+                      [[41.0]], [False], [gamma ** 3]]
+
+
 def test_angle_weight_scales_the_angle_term_of_the_follower_reward():
     from usv_formation.formation import load_formation
 
@@ -195,9 +217,19 @@ def test_smoke_train_exports_working_torchscript(tmp_path):
     smoothed = torch.load(tmp_path / 'ck' / 'smoothed' / 'latest.pt', weights_only=False)
     assert not all(torch.equal(delayed['critic'][key], smoothed['critic'][key])
                    for key in plain_critic)
+    # n-step returns: the memory holds gamma^m for transitions of m <= 3 rewards.
+    train.run(stage + ['--set', 'run_name=nstep', '--set', 'n_step=3',
+                       '--set', 'total_steps=300'])
+    memory = torch.load(tmp_path / 'ck' / 'nstep' / 'latest.pt', weights_only=False)['buffer']
+    stored = memory['discount'][:, :int(memory['size'].min())].unique()
+    gamma = train.TrainConfig.from_yaml(os.path.join(ROOT, 'params', 'training.yaml')).gamma
+    allowed = torch.tensor([gamma, gamma ** 2, gamma ** 3])
+    assert torch.isclose(stored[:, None], allowed[None]).any(dim=1).all(), stored
+    assert len(stored) == 3, 'episodes ended in the run, so shorter returns are stored too'
     for override, message in (
             ('team_weight=-1.0', r'team_weight must be >= 0, got -1.0'),
             ('policy_delay=0', r'policy_delay must be >= 1, got 0'),
+            ('n_step=0', r'n_step must be >= 1, got 0'),
             ('target_noise=-0.1', r'target_noise must be >= 0 .* got -0.1 and 0.5'),
             ('angle_weight=0.0', r'angle_weight must be > 0, got 0.0'),
             ('smoothness_weight=-1.0', r'smoothness_weight must be >= 0, got -1.0'),

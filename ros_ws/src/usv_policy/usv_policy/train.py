@@ -75,6 +75,11 @@ class TrainConfig:
             the actor then chases from one sample to the next.
         policy_delay: the actors and all target networks are updated once every
             ``policy_delay`` critic updates (paper: 1; TD3's delayed policy update).
+        n_step: the critic learns from ``n_step``-sample returns, ``sum_i gamma^i r_t+i``
+            bootstrapped with ``gamma^n_step`` (paper: 1; the n-step returns of D4PG, Barth-
+            Maron et al. 2018), cut at the end of an episode. A follower that is far off its
+            slot needs several samples to show the worth of a manoeuvre; one-sample targets
+            pass that back one sample per update.
         follower_layout: observation layout of the followers (paper: ``'paper'``).
         obs_scale: fixed multiplier of every observation entry, baked into the export
             (paper: 1); the same for every entry so the layout's units are kept.
@@ -163,6 +168,7 @@ class TrainConfig:
     target_noise: float = 0.0
     target_noise_clip: float = 0.5
     policy_delay: int = 1
+    n_step: int = 1
     follower_layout: str = 'paper'
     obs_scale: float = 1.0
     reward_scale: float = 1.0
@@ -283,20 +289,26 @@ class Critic(nn.Module):
 
 
 class ReplayBuffer:
-    """One ring buffer per role of ``capacity`` transitions (Table I: 100000)."""
+    """One ring buffer per role of ``capacity`` transitions (Table I: 100000).
 
-    def __init__(self, capacity, obs_size):
+    Each transition keeps the discount of its bootstrap, ``gamma`` to the power of the
+    samples its reward sums (option ``n_step``; ``gamma`` itself for one-sample returns).
+    """
+
+    def __init__(self, capacity, obs_size, gamma):
         self.capacity = capacity
+        self.gamma = gamma
         roles = len(ROLES)
         self.obs = torch.zeros(roles, capacity, obs_size)
         self.next_obs = torch.zeros(roles, capacity, obs_size)
         self.action = torch.zeros(roles, capacity, 2)
         self.reward = torch.zeros(roles, capacity, 1)
         self.done = torch.zeros(roles, capacity, 1)
+        self.discount = torch.zeros(roles, capacity, 1)
         self.position = np.zeros(roles, dtype=np.int64)
         self.size = np.zeros(roles, dtype=np.int64)
 
-    def add(self, role, obs, action, reward, next_obs, terminated):
+    def add(self, role, obs, action, reward, next_obs, terminated, discount=None):
         """Store a batch of one role's transitions (arrays with a leading batch axis)."""
         count = len(obs)
         index = torch.from_numpy((self.position[role] + np.arange(count)) % self.capacity)
@@ -305,6 +317,8 @@ class ReplayBuffer:
         self.reward[role, index, 0] = torch.as_tensor(reward, dtype=torch.float32)
         self.next_obs[role, index] = torch.as_tensor(next_obs, dtype=torch.float32)
         self.done[role, index, 0] = torch.as_tensor(terminated, dtype=torch.float32)
+        self.discount[role, index, 0] = (self.gamma if discount is None else
+                                         torch.as_tensor(discount, dtype=torch.float32))
         self.position[role] = (self.position[role] + count) % self.capacity
         self.size[role] = min(self.size[role] + count, self.capacity)
 
@@ -314,17 +328,60 @@ class ReplayBuffer:
         index = (torch.rand(len(ROLES), batch_size, generator=generator) * sizes).long()
         role = torch.arange(len(ROLES))[:, None]
         return (self.obs[role, index], self.action[role, index], self.reward[role, index],
-                self.next_obs[role, index], self.done[role, index])
+                self.next_obs[role, index], self.done[role, index],
+                self.discount[role, index])
 
     def state_dict(self):
         """Everything needed to resume."""
-        return {k: getattr(self, k) for k in
-                ('obs', 'next_obs', 'action', 'reward', 'done', 'position', 'size')}
+        return {k: getattr(self, k) for k in ('obs', 'next_obs', 'action', 'reward', 'done',
+                                              'discount', 'position', 'size')}
 
     def load_state_dict(self, state):
-        """Restore :meth:`state_dict`."""
+        """Restore :meth:`state_dict` (one written before ``discount`` existed: ``gamma``)."""
         for key, value in state.items():
             setattr(self, key, value)
+        if 'discount' not in state:
+            self.discount = torch.full_like(self.reward, self.gamma)
+
+
+class NStepReturns:
+    """Turns one role's one-sample transitions into ``steps``-sample ones (option ``n_step``).
+
+    Rows are that role's vessels of every copy, in the same order at every call. A row's
+    transition from sample ``t`` is complete at ``t + steps - 1``, or earlier when its
+    episode ends; it then carries ``sum_i gamma^i r_t+i``, the observation after its last
+    reward, that sample's ``terminated`` and the discount ``gamma^m`` of its ``m`` rewards.
+    Episodes in flight when the run stops are not stored, as with one-sample returns.
+    """
+
+    def __init__(self, steps, gamma):
+        self.steps = steps
+        self.gamma = gamma
+        self.history = []
+        self.age = None
+
+    def add(self, obs, action, reward, next_obs, terminated, done):
+        """Take sample ``t``; return ``(obs, action, return, next_obs, terminated, discount)``.
+
+        ``done`` flags rows whose episode ended at this sample (terminated or truncated).
+        """
+        if self.age is None:
+            self.age = np.zeros(len(obs), dtype=np.int64)
+        self.history = (self.history + [(obs, action, reward)])[-self.steps:]
+        self.age = np.minimum(self.age + 1, self.steps)
+        out = []
+        for m in range(1, self.steps + 1):
+            rows = np.flatnonzero((self.age >= m) & ((m == self.steps) | done))
+            if not rows.size:
+                continue
+            first = self.history[-m]
+            value = sum(self.gamma ** i * self.history[i - m][2][rows] for i in range(m))
+            out.append((first[0][rows], first[1][rows], value, next_obs[rows],
+                        terminated[rows], np.full(rows.size, self.gamma ** m)))
+        self.age[done] = 0
+        if not out:
+            return None
+        return tuple(np.concatenate(column) for column in zip(*out))
 
 
 class OrnsteinUhlenbeck:
@@ -675,13 +732,16 @@ def run(argv=None):
                          f'{config.target_noise} and {config.target_noise_clip}')
     if config.policy_delay < 1:
         raise ValueError(f'policy_delay must be >= 1, got {config.policy_delay}')
+    if config.n_step < 1:
+        raise ValueError(f'n_step must be >= 1, got {config.n_step}')
     if config.team_weight < 0.0:
         raise ValueError(f'team_weight must be >= 0, got {config.team_weight}')
     if config.smoothness_weight < 0.0:
         raise ValueError(f'smoothness_weight must be >= 0, got {config.smoothness_weight}')
     smoothness_weight = config.smoothness_weight * role_weight * torch.tensor(
         [float(index != LEADER) for index in range(len(ROLES))])
-    buffer = ReplayBuffer(config.buffer_size, obs_size)
+    buffer = ReplayBuffer(config.buffer_size, obs_size, config.gamma)
+    n_step = [NStepReturns(config.n_step, config.gamma) for _ in ROLES]
     num_vessels = envs.num_vessels
     noise = OrnsteinUhlenbeck((config.num_envs, num_vessels, 2), config.ou_mu,
                               config.ou_theta, config.ou_sigma, rng)
@@ -741,6 +801,15 @@ def run(argv=None):
         torch.save(state, tmp)
         os.replace(tmp, os.path.join(run_dir, 'latest.pt'))
 
+    def store(role, obs, action, reward, next_obs, terminated, done):
+        """Put one role's transitions of this sample into its memory (option ``n_step``)."""
+        if config.n_step == 1:
+            buffer.add(role, obs, action, reward, next_obs, terminated)
+            return
+        batch = n_step[role].add(obs, action, reward, next_obs, terminated, done)
+        if batch is not None:
+            buffer.add(role, *batch)
+
     # Per-copy episode accumulators for the Fig. 10 statistics.
     num_followers = len(envs.followers)
     ret_leader = np.zeros(config.num_envs)
@@ -786,8 +855,9 @@ def run(argv=None):
         # Store: bootstrap from final_observation; only a reached goal stops the return.
         final_inputs = role_inputs(transition.final_observation, obs_size, follower_role)
         terminated = transition.terminated
-        buffer.add(LEADER, inputs[LEADER], normalised[:, 0], transition.leader_reward
-                   * config.reward_scale, final_inputs[LEADER], terminated)
+        done = transition.terminated | transition.truncated
+        store(LEADER, inputs[LEADER], normalised[:, 0], transition.leader_reward
+              * config.reward_scale, final_inputs[LEADER], terminated, done)
         follower_reward = transition.follower_reward
         if config.team_weight:
             follower_reward = envs.team_reward(follower_reward, config.team_weight)
@@ -797,9 +867,10 @@ def run(argv=None):
         for role in (LEFT, RIGHT):
             chosen = follower_role == role
             columns = envs.followers[chosen]
-            buffer.add(role, inputs[role], normalised[:, columns].reshape(-1, 2),
-                       follower_reward[:, chosen].reshape(-1) * config.reward_scale,
-                       final_inputs[role], np.repeat(terminated, len(columns)))
+            store(role, inputs[role], normalised[:, columns].reshape(-1, 2),
+                  follower_reward[:, chosen].reshape(-1) * config.reward_scale,
+                  final_inputs[role], np.repeat(terminated, len(columns)),
+                  np.repeat(done, len(columns)))
         observation = transition.observation
 
         # Episode statistics (Fig. 10).
@@ -807,7 +878,6 @@ def run(argv=None):
         ret_follower += transition.follower_reward
         err_distance += np.abs(transition.distance_error)
         err_angle += np.abs(transition.angle_error)
-        done = transition.terminated | transition.truncated
         if done.any():
             for k in np.flatnonzero(done):
                 n = transition.episode_steps[k]
@@ -824,7 +894,8 @@ def run(argv=None):
         # policy_delay-th).
         if buffer.size.min() >= max(config.learning_starts, config.batch_size):
             for _ in range(config.updates_per_step):
-                obs, act, rew, next_obs, term = buffer.sample(config.batch_size, generator)
+                obs, act, rew, next_obs, term, discount = buffer.sample(config.batch_size,
+                                                                        generator)
                 obs = obs * obs_scale[:, None]
                 next_obs = next_obs * obs_scale[:, None]
                 with torch.no_grad():
@@ -835,7 +906,7 @@ def run(argv=None):
                                                                   config.target_noise_clip)
                         next_action = (next_action + smoothing).clamp(-1.0, 1.0) * mask
                     next_q = critic_target(next_obs, next_action)
-                    q_target = rew + config.gamma * (1.0 - term) * next_q
+                    q_target = rew + discount * (1.0 - term) * next_q
                 critic_loss = ((critic(obs, act) - q_target).pow(2).mean(dim=(1, 2))
                                * role_weight).sum()
                 critic_optimizer.zero_grad(set_to_none=True)
