@@ -292,7 +292,8 @@ class ReplayBuffer:
     """One ring buffer per role of ``capacity`` transitions (Table I: 100000).
 
     Each transition keeps the discount of its bootstrap, ``gamma`` to the power of the
-    samples its reward sums (option ``n_step``; ``gamma`` itself for one-sample returns).
+    samples its reward sums (option ``n_step``; ``gamma`` itself for one-sample returns);
+    ``gamma`` fills it for a memory saved before it had one.
     """
 
     def __init__(self, capacity, obs_size, gamma):
@@ -308,7 +309,7 @@ class ReplayBuffer:
         self.position = np.zeros(roles, dtype=np.int64)
         self.size = np.zeros(roles, dtype=np.int64)
 
-    def add(self, role, obs, action, reward, next_obs, terminated, discount=None):
+    def add(self, role, obs, action, reward, next_obs, terminated, discount):
         """Store a batch of one role's transitions (arrays with a leading batch axis)."""
         count = len(obs)
         index = torch.from_numpy((self.position[role] + np.arange(count)) % self.capacity)
@@ -317,8 +318,7 @@ class ReplayBuffer:
         self.reward[role, index, 0] = torch.as_tensor(reward, dtype=torch.float32)
         self.next_obs[role, index] = torch.as_tensor(next_obs, dtype=torch.float32)
         self.done[role, index, 0] = torch.as_tensor(terminated, dtype=torch.float32)
-        self.discount[role, index, 0] = (self.gamma if discount is None else
-                                         torch.as_tensor(discount, dtype=torch.float32))
+        self.discount[role, index, 0] = torch.as_tensor(discount, dtype=torch.float32)
         self.position[role] = (self.position[role] + count) % self.capacity
         self.size[role] = min(self.size[role] + count, self.capacity)
 
@@ -803,9 +803,6 @@ def run(argv=None):
 
     def store(role, obs, action, reward, next_obs, terminated, done):
         """Put one role's transitions of this sample into its memory (option ``n_step``)."""
-        if config.n_step == 1:
-            buffer.add(role, obs, action, reward, next_obs, terminated)
-            return
         batch = n_step[role].add(obs, action, reward, next_obs, terminated, done)
         if batch is not None:
             buffer.add(role, *batch)
