@@ -19,6 +19,7 @@ setup(
     entry_points={
         'console_scripts': [
             'train = usv_policy.train:main',
+            'chain_tune = usv_policy.chain_tuning:main',
             'evaluate = usv_policy.evaluate:main',
             'leader = usv_policy.leader_node:main',
             'follower = usv_policy.follower_node:main',

@@ -202,29 +202,37 @@ class TrainConfig:
     @classmethod
     def from_yaml(cls, path, overrides=()):
         """Load ``path`` and apply ``key=value`` overrides (values parsed as YAML)."""
-        values = {}
-        if path:
-            with open(path, encoding='utf-8') as stream:
-                values = yaml.safe_load(stream) or {}
-        for item in overrides:
-            key, sep, text = item.partition('=')
-            if not sep:
-                raise ValueError(f'--set expects key=value, got {item!r}')
-            values[key.strip()] = yaml.safe_load(text)
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ValueError(f'{path}: unknown training option(s) {unknown}')
-        config = cls(**values)
-        for f in dataclasses.fields(cls):
-            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-            value = getattr(config, f.name)
-            if type(default) is float and isinstance(value, int):
-                setattr(config, f.name, float(value))
-            elif type(value) is not type(default):
-                raise ValueError(f'training option {f.name} must be {type(default).__name__},'
-                                 f' got {value!r}')
-        return config
+        return load_config(cls, path, overrides)
+
+
+def load_config(cls, path, overrides=()):
+    """Build the dataclass ``cls`` from YAML file ``path`` and ``key=value`` overrides.
+
+    Raises:
+        ValueError: naming an unknown option or one of the wrong type.
+    """
+    values = {}
+    if path:
+        with open(path, encoding='utf-8') as stream:
+            values = yaml.safe_load(stream) or {}
+    for item in overrides:
+        key, sep, text = item.partition('=')
+        if not sep:
+            raise ValueError(f'--set expects key=value, got {item!r}')
+        values[key.strip()] = yaml.safe_load(text)
+    known = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - known)
+    if unknown:
+        raise ValueError(f'{path}: unknown option(s) {unknown}')
+    config = cls(**values)
+    for f in dataclasses.fields(cls):
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        value = getattr(config, f.name)
+        if type(default) is float and isinstance(value, int):
+            setattr(config, f.name, float(value))
+        elif type(value) is not type(default):
+            raise ValueError(f'option {f.name} must be {type(default).__name__}, got {value!r}')
+    return config
 
 
 class EnsembleLinear(nn.Module):
@@ -656,13 +664,18 @@ def main(argv=None):
     A bad option or file is reported in one line (exit code 2); Ctrl-C stops the run and
     points at the newest checkpoint, written every ``checkpoint_every`` steps (exit 130).
     """
+    return run_command('train', run, argv)
+
+
+def run_command(name, run_function, argv):
+    """Call ``run_function(argv)``; return 0, 2 with a one-line error, or 130 on Ctrl-C."""
     try:
-        run(argv)
+        run_function(argv)
     except (ValueError, OSError) as error:
-        print(f'train: error: {error}', file=sys.stderr)
+        print(f'{name}: error: {error}', file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print('train: interrupted; continue with --resume checkpoints/<run>/latest.pt',
+        print(f'{name}: interrupted; continue with --resume checkpoints/<run>/latest.pt',
               file=sys.stderr)
         return 130
     return 0

@@ -1,0 +1,43 @@
+# Configuration of usv_policy.chain_tuning (the ChainTuningConfig dataclass; every field
+# listed). `ros2 run usv_policy chain_tune` reads this file; override a field with
+# `--set key=value`. The whole stage is a DEPARTURE from the paper, run after the three DDPG
+# stages; its evidence is in models/TRAINING.md ("Chain tuning").
+
+seed: 3
+init_from: output/stage3   # exported actor set of DDPG stage 3 (leader.pt, left.pt, right.pt)
+export_dir: models
+
+# Episodes, drawn by the DDPG trainer's env (the names of TrainConfig's fields)
+formation: params/formations/training_deep.yaml  # the triangle with a second and third rank
+vessels: params/vessels.yaml
+num_envs: 32               # rollouts per gradient step
+max_steps: 90              # samples per rollout (a copy stops counting where its leader arrives)
+goal_tolerance: 5.0
+area: [0.0, 0.0, 500.0, 500.0]
+slot_fraction: 0.5         # share of rollouts whose followers get random slots ...
+slot_distance_range: [28.0, 42.0]    # ... distance drawn from, m (DDPG stage 2's range)
+slot_angle_deg_range: [120.0, 155.0]  # ... formation angle drawn from, deg
+start_jitter_fraction: 1.0  # share of rollouts with every follower moved off its start ...
+start_jitter_m: 10.0        # ... uniformly within this radius, m
+start_heading_jitter_deg: 15.0  # ... and heading
+start_speed_jitter: 0.0     # ... and speed, m/s
+
+# Objective: the bar's errors in units of the bar (1 m, 2 deg)
+distance_scale_m: 1.0
+angle_scale_deg: 2.0
+objective: bar             # each follower's second-half mean errors, squared ('samples': every sample)
+loss_start: 10             # first sample counted by 'samples'
+separation_m: 0.0          # > 0: penalise vessel pairs closer than this, m (0: off)
+separation_weight: 1.0     # ... weight of that penalty
+
+# Optimiser
+iterations: 600
+lr: 3.0e-5                 # Adam, cosine decay to 0
+grad_clip: 1.0
+
+# Bookkeeping
+run_name: ''               # default chain-seed<seed>-<date>
+checkpoint_dir: checkpoints
+checkpoint_every: 100
+log_every_s: 30.0
+threads: 1

@@ -1,0 +1,509 @@
+"""Chain tuning: the followers' DDPG actors fine-tuned by gradients through eq. (1).
+
+DDPG (:mod:`usv_policy.train`) gives every follower its own reward of eq. (24), so no
+follower learns what its heading swings cost the vessels behind it, whose slots its heading
+sets; the errors then grow rank by rank down a chain (``models/TRAINING.md``, "Where the
+misses come from"). The kinematics of eq. (1) are known and differentiable, so this stage,
+a named departure from the paper run after the DDPG stages, rolls whole formations out with
+the followers' actors in the loop and descends the gradient of the bar's errors, summed over
+every follower of the formation and every sample of the rollout, through the rollout itself
+(an analytic policy gradient by backpropagation through time)::
+
+    ros2 run usv_policy chain_tune                          # params/chain_tuning.yaml
+    ros2 run usv_policy chain_tune --set init_from=output/stage3 --set export_dir=models
+    ros2 run usv_policy chain_tune --resume checkpoints/<run>/latest.pt
+
+It starts from an exported actor set (``init_from``, a directory of ``<role>.pt`` and
+``<role>.json`` as :mod:`usv_policy.train` writes it), changes only the left and right
+actors, copies the leader's files unchanged, and exports the same TorchScript format with
+the source metadata plus a ``chain_tuning`` record. Episodes are drawn by the trainer's own
+:class:`usv_policy.train.TrainingFormation` (random goals, slots and start offsets); the
+rollout re-states eq. (1) and the follower observations in torch, and
+``tests/policy/test_chain_tuning.py`` holds them equal to the core's numpy functions and a
+torch rollout equal to :func:`usv_policy.rollout.run_formation`.
+"""
+
+import argparse
+import dataclasses
+from dataclasses import dataclass, field
+import json
+import math
+import os
+import shutil
+import sys
+import time
+import types
+import warnings
+
+import numpy as np
+import torch
+from usv_formation import formation as formation_lib, kinematics, mdp
+from usv_formation.formation import LEFT
+from usv_policy.actor import ExportedActor, load_actor
+from usv_policy.evaluate import model_follower_layout
+from usv_policy.train import (git_commit, load_config, run_command, seed_everything,
+                              TrainingFormation)
+
+FOLLOWER_ROLES = ('left', 'right')
+# What --resume may change of a checkpoint's config: where to export.
+EXPORT_OPTIONS = ('export_dir',)
+
+
+@dataclass
+class ChainTuningConfig:
+    """Every chain-tuning parameter; ``params/chain_tuning.yaml`` holds the values we ship.
+
+    Source and output:
+        init_from: directory of the exported actor set to start from.
+        export_dir: directory the tuned set is written to.
+
+    Episodes (the names and meanings of :class:`usv_policy.train.TrainConfig`'s fields):
+        formation, vessels: the formation rolled out and the vessel limits.
+        num_envs: episodes rolled out together for one gradient step.
+        max_steps: samples per rollout; a copy whose leader reaches its goal stops counting.
+        goal_tolerance, area: arrival radius (m) and the goal area.
+        slot_fraction, slot_distance_range, slot_angle_deg_range: a fraction of the
+            episodes gives every follower a required distance (m) and angle (deg) drawn
+            uniformly from these ranges.
+        start_jitter_fraction, start_jitter_m, start_heading_jitter_deg,
+            start_speed_jitter: a fraction of the episodes moves every follower's start
+            within this radius, heading and speed.
+
+    Objective and optimiser:
+        distance_scale_m, angle_scale_deg: the bar's two errors are counted in these units
+            (1 m and 2 deg: the bar itself).
+        objective: ``'bar'`` scores every follower as the bar does, by its mean errors over
+            the second half of its copy's run; ``'samples'`` averages the errors of every
+            sample from ``loss_start`` on. See :func:`chain_loss`.
+        loss_start: the first sample counted by ``'samples'``; the ones before are the
+            start transient, which the bar does not score either.
+        separation_m, separation_weight: with ``separation_m`` > 0, the loss adds
+            ``separation_weight`` times the mean over samples of
+            ``sum over vessel pairs of relu(1 - distance / separation_m)^2``; 0 turns it
+            off. The bar's errors alone reward a follower for closing on its slot at any
+            cost to the vessels around it.
+        iterations, lr, grad_clip: Adam steps, its initial learning rate (cosine decay to
+            zero over the iterations) and the gradient-norm clip.
+    """
+
+    seed: int = 3
+    init_from: str = 'output/stage3'
+    export_dir: str = 'models'
+    formation: str = 'params/formations/training_deep.yaml'
+    vessels: str = 'params/vessels.yaml'
+    num_envs: int = 32
+    max_steps: int = 90
+    goal_tolerance: float = 5.0
+    area: list = field(default_factory=lambda: [0.0, 0.0, 500.0, 500.0])
+    slot_fraction: float = 0.5
+    slot_distance_range: list = field(default_factory=lambda: [28.0, 42.0])
+    slot_angle_deg_range: list = field(default_factory=lambda: [120.0, 155.0])
+    start_jitter_fraction: float = 1.0
+    start_jitter_m: float = 10.0
+    start_heading_jitter_deg: float = 15.0
+    start_speed_jitter: float = 0.0
+    distance_scale_m: float = 1.0
+    angle_scale_deg: float = 2.0
+    objective: str = 'bar'
+    loss_start: int = 10
+    separation_m: float = 0.0
+    separation_weight: float = 1.0
+    iterations: int = 600
+    lr: float = 3.0e-5
+    grad_clip: float = 1.0
+    run_name: str = ''
+    checkpoint_dir: str = 'checkpoints'
+    checkpoint_every: int = 100
+    log_every_s: float = 30.0
+    threads: int = 1
+
+    @classmethod
+    def from_yaml(cls, path, overrides=()):
+        """Load ``path`` and apply ``key=value`` overrides (values parsed as YAML)."""
+        config = load_config(cls, path, overrides)
+        config.validate()
+        return config
+
+    def validate(self):
+        """Raise ``ValueError`` naming the first option out of its range."""
+        checks = (
+            ('num_envs', self.num_envs >= 1, '>= 1'),
+            ('max_steps', self.max_steps >= 1, '>= 1'),
+            ('loss_start', 0 <= self.loss_start < self.max_steps, 'in [0, max_steps)'),
+            ('iterations', self.iterations >= 1, '>= 1'),
+            ('lr', self.lr > 0.0, '> 0'),
+            ('grad_clip', self.grad_clip > 0.0, '> 0'),
+            ('distance_scale_m', self.distance_scale_m > 0.0, '> 0'),
+            ('angle_scale_deg', self.angle_scale_deg > 0.0, '> 0'),
+            ('slot_fraction', 0.0 <= self.slot_fraction <= 1.0, 'in [0, 1]'),
+            ('start_jitter_fraction', 0.0 <= self.start_jitter_fraction <= 1.0, 'in [0, 1]'),
+            ('checkpoint_every', self.checkpoint_every >= 1, '>= 1'),
+            ('threads', self.threads >= 1, '>= 1'),
+            ('separation_m', self.separation_m >= 0.0, '>= 0'),
+            ('separation_weight', self.separation_weight >= 0.0, '>= 0'),
+            ('objective', self.objective in ('samples', 'bar'), "'samples' or 'bar'"),
+        )
+        for name, ok, wanted in checks:
+            if not ok:
+                raise ValueError(f'chain tuning option {name} must be {wanted}, got '
+                                 f'{getattr(self, name)!r}')
+
+
+def wrap_angle(angle):
+    """:func:`usv_formation.angles.wrap_angle` in torch: to (-pi, pi], differentiable."""
+    return math.pi - torch.remainder(math.pi - angle, 2.0 * math.pi)
+
+
+def step(state, accel, turn_rate, bounds, sample_time):
+    """:func:`usv_formation.kinematics.step` (eq. 1) in torch, ``bounds`` as tensors."""
+    accel = torch.clamp(accel, -bounds.accel_max, bounds.accel_max)
+    turn_rate = torch.clamp(turn_rate, -bounds.turn_rate_max, bounds.turn_rate_max)
+    speed = torch.clamp(state[..., kinematics.SPEED] + accel * sample_time, bounds.speed_min,
+                        bounds.speed_max)
+    heading = wrap_angle(state[..., kinematics.HEADING] + turn_rate * sample_time)
+    return torch.stack([state[..., kinematics.X] + speed * sample_time * torch.cos(heading),
+                        state[..., kinematics.Y] + speed * sample_time * torch.sin(heading),
+                        speed, heading], dim=-1)
+
+
+def follower_errors(state_n, state_m, side, distance_req, angle_req):
+    """:func:`usv_formation.mdp.follower_errors` in torch: ``(distance_error, angle_error)``."""
+    dx = state_n[..., kinematics.X] - state_m[..., kinematics.X]
+    dy = state_n[..., kinematics.Y] - state_m[..., kinematics.Y]
+    angle = wrap_angle(side * (torch.atan2(dy, dx) - state_m[..., kinematics.HEADING]))
+    return torch.hypot(dx, dy) - distance_req, wrap_angle(angle - angle_req)
+
+
+def follower_observation(state_n, state_m, side, distance_req, angle_req, formation_speed,
+                         layout, state_m_previous, sample_time):
+    """:func:`usv_formation.mdp.follower_observation` in torch, for every layout.
+
+    ``state_m_previous`` is the followed vessels' state one sample earlier (the start state
+    itself at the first sample, which reads as no turn, as the batched env does).
+    """
+    layout = mdp.follower_layout(layout)
+    distance_error, angle_error = follower_errors(state_n, state_m, side, distance_req,
+                                                  angle_req)
+    speed_n, heading_n = state_n[..., kinematics.SPEED], state_n[..., kinematics.HEADING]
+    speed_m, heading_m = state_m[..., kinematics.SPEED], state_m[..., kinematics.HEADING]
+    columns = [distance_error / distance_req, angle_error,
+               (speed_n - formation_speed) / formation_speed]
+    if layout.name == 'paper':
+        columns += [heading_n, (speed_m - formation_speed) / formation_speed, heading_m]
+    else:
+        bearing = heading_m + side * angle_req
+        offset_x = state_m[..., kinematics.X] + distance_req * torch.cos(bearing) \
+            - state_n[..., kinematics.X]
+        offset_y = state_m[..., kinematics.Y] + distance_req * torch.sin(bearing) \
+            - state_n[..., kinematics.Y]
+        cos_n, sin_n = torch.cos(heading_n), torch.sin(heading_n)
+        columns += [wrap_angle(heading_n - heading_m),
+                    (speed_m - formation_speed) / formation_speed,
+                    (cos_n * offset_x + sin_n * offset_y) / distance_req,
+                    (-sin_n * offset_x + cos_n * offset_y) / distance_req]
+    if layout.uses_previous:
+        columns.append(wrap_angle(heading_m - state_m_previous[..., kinematics.HEADING])
+                       / sample_time)
+    return torch.stack(columns, dim=-1)
+
+
+def trainable_actor(actor):
+    """Return an eager, trainable :class:`ExportedActor` equal to a loaded actor's module."""
+    state = actor.module.state_dict()
+    linear = sorted({key.split('.')[1] for key in state if key.startswith('net.')}, key=int)
+    feedforward = actor.metadata.get('turn_rate_feedforward')
+    module = ExportedActor(
+        [state[f'net.{i}.weight'].t() for i in linear], [state[f'net.{i}.bias'] for i in linear],
+        state['obs_scale'], state['action_bound'],
+        actor.layout.fields.index(feedforward) if feedforward else -1)
+    module.train()
+    return module
+
+
+class ChainRollout:
+    """Differentiable rollouts of one formation with every follower's actor in the loop.
+
+    Args:
+        formation: :class:`usv_formation.formation.Formation`, leader first.
+        limits: :class:`usv_formation.kinematics.VesselLimits`.
+        leader, followers: the leader's TorchScript module (not trained) and
+            ``{'left': module, 'right': module}``.
+        layout: the followers' observation layout name.
+        dtype: torch dtype of the rollout.
+    """
+
+    def __init__(self, formation, limits, leader, followers, layout, dtype=torch.float32):
+        topology = formation.topology()
+        self.limits = limits
+        self.leader = leader
+        self.followers = followers
+        self.layout = layout
+        self.dtype = dtype
+        self.follower_index = torch.as_tensor(topology.follower_index)
+        self.followed = torch.as_tensor(topology.followed[topology.follower_index])
+        side = topology.side[topology.follower_index]
+        self.side = torch.as_tensor(side, dtype=dtype)
+        self.is_left = torch.as_tensor(side == LEFT)[:, None]
+        bounds = kinematics.action_bounds(topology.is_leader, limits)
+        self.bounds = types.SimpleNamespace(**{
+            name: torch.as_tensor(np.minimum(getattr(bounds, name), np.finfo(np.float32).max),
+                                  dtype=dtype)
+            for name in ('accel_max', 'turn_rate_max', 'speed_min', 'speed_max')})
+
+    def actions(self, state, previous, distance, angle, goal):
+        """``(accel, turn_rate)``, each ``(K, N)``, of every vessel at this sample."""
+        own = state[:, self.follower_index]
+        followed = state[:, self.followed]
+        observation = follower_observation(
+            own, followed, self.side, distance, angle, self.limits.formation_speed,
+            self.layout, previous[:, self.followed], self.limits.sample_time)
+        action = torch.where(self.is_left, self.followers['left'](observation.float()),
+                             self.followers['right'](observation.float())).to(self.dtype)
+        leader = state[:, 0]
+        bearing = torch.atan2(goal[:, 1] - leader[:, kinematics.Y],
+                              goal[:, 0] - leader[:, kinematics.X])
+        with torch.no_grad():
+            leader_turn = self.leader(
+                wrap_angle(bearing - leader[:, kinematics.HEADING])[:, None].float())
+        accel = torch.cat([torch.zeros_like(leader_turn), action[..., 0]], 1)
+        turn_rate = torch.cat([leader_turn, action[..., 1]], 1)
+        return accel.to(self.dtype), turn_rate.to(self.dtype)
+
+    def run(self, state, distance, angle, goal, steps, goal_tolerance):
+        """Roll out ``steps`` samples; return the states ``(S + 1, K, N, 4)`` and ``active``.
+
+        ``active`` ``(S + 1, K)`` is 1 up to and including the sample where a copy's leader
+        first comes within ``goal_tolerance`` of its goal (where the evaluator stops) and 0
+        after it.
+        """
+        states, active = [state], [torch.ones(state.shape[0], dtype=self.dtype)]
+        previous = state
+        for _ in range(steps):
+            accel, turn_rate = self.actions(state, previous, distance, angle, goal)
+            previous, state = state, step(state, accel, turn_rate, self.bounds,
+                                          self.limits.sample_time)
+            arrived = torch.hypot(goal[:, 0] - previous[:, 0, kinematics.X],
+                                  goal[:, 1] - previous[:, 0, kinematics.Y]) <= goal_tolerance
+            states.append(state)
+            active.append(active[-1] * (~arrived).to(self.dtype))
+        return torch.stack(states), torch.stack(active)
+
+    def errors(self, states, distance, angle):
+        """Every follower's ``(distance_error, angle_error)`` at every sample, ``(S+1, K, F)``."""
+        return follower_errors(states[..., self.follower_index, :],
+                               states[..., self.followed, :], self.side, distance, angle)
+
+
+def chain_loss(distance_error, angle_error, active, config, smooth=1e-3):
+    """Return the loss of one batch of rollouts under ``config.objective``.
+
+    ``'samples'``: the mean over every counted sample (from ``loss_start``) and follower of
+    ``|d err| / distance_scale_m + |angle err| / angle_scale_deg``. ``'bar'``: what the bar
+    scores, each follower's mean errors over the second half of its copy's run (the run
+    ends where the leader arrives, as in :func:`usv_formation.metrics.summarize_run`), in
+    the same units, squared so that the followers furthest outside weigh most, and averaged.
+    ``|x|`` is ``sqrt(x^2 + smooth)``, whose gradient is defined at 0.
+    """
+    distance = torch.sqrt((distance_error / config.distance_scale_m) ** 2 + smooth)
+    angle = torch.sqrt((angle_error / math.radians(config.angle_scale_deg)) ** 2 + smooth)
+    sample = torch.arange(active.shape[0])[:, None]
+    if config.objective == 'bar':
+        length = active.sum(0).long() - 1
+        window = (active * (sample >= (length // 2)[None, :]))[..., None]
+        count = window.sum(0).clamp(min=1.0)
+        return ((((distance * window).sum(0) / count) ** 2
+                 + ((angle * window).sum(0) / count) ** 2).mean())
+    window = (active * (sample >= config.loss_start))[..., None].expand_as(distance)
+    return ((distance + angle) * window).sum() / window.sum().clamp(min=1.0)
+
+
+def separation_penalty(states, active, config):
+    """``separation_weight`` x mean over active samples of the pairs' closeness penalty."""
+    if config.separation_m <= 0.0:
+        return states.new_zeros(())
+    position = states[..., :2]
+    gap = position[..., :, None, :] - position[..., None, :, :]
+    pairs = torch.triu_indices(states.shape[-2], states.shape[-2], offset=1)
+    distance = torch.sqrt((gap[..., pairs[0], pairs[1], :] ** 2).sum(-1) + 1e-6)
+    penalty = (torch.relu(1.0 - distance / config.separation_m) ** 2).sum(-1)
+    return (config.separation_weight * (penalty * active).sum()
+            / active.sum().clamp(min=1.0))
+
+
+def episode_options(config, layout):
+    """Return the options :class:`usv_policy.train.TrainingFormation` reads."""
+    # The env computes rewards this stage does not use; eq. (24)'s weight is the paper's.
+    return types.SimpleNamespace(**dataclasses.asdict(config), follower_layout=layout,
+                                 angle_weight=1.0)
+
+
+def draw_episodes(envs):
+    """Reset the trainer's env to new episodes; return start state, slots and goals."""
+    envs.reset()
+    env = envs.env
+    return (torch.as_tensor(env.state, dtype=torch.float32),
+            torch.as_tensor(env.distance, dtype=torch.float32),
+            torch.as_tensor(env.angle, dtype=torch.float32),
+            torch.as_tensor(env.goal, dtype=torch.float32))
+
+
+def export(followers, source, config, out_dir, record):
+    """Write the tuned follower actors and the source's leader to ``out_dir``."""
+    os.makedirs(out_dir, exist_ok=True)
+    for role in ('leader', *FOLLOWER_ROLES):
+        meta_path = os.path.join(source, f'{role}.json')
+        if role == 'leader':
+            if os.path.abspath(source) != os.path.abspath(out_dir):
+                for suffix in ('.pt', '.json'):
+                    shutil.copyfile(os.path.join(source, role + suffix),
+                                    os.path.join(out_dir, role + suffix))
+            continue
+        with warnings.catch_warnings():
+            # TorchScript is deprecated in torch 2.13 but is the format the nodes load.
+            warnings.simplefilter('ignore', DeprecationWarning)
+            scripted = torch.jit.script(followers[role].eval())
+        scripted.save(os.path.join(out_dir, f'{role}.pt'))
+        with open(meta_path, encoding='utf-8') as stream:
+            meta = json.load(stream)
+        # The source's figures describe the untuned actors; `evaluate --record` adds new ones.
+        meta.pop('evaluation', None)
+        meta['git_commit'] = git_commit()
+        meta['torch_version'] = torch.__version__
+        meta['chain_tuning'] = record
+        with open(os.path.join(out_dir, f'{role}.json'), 'w', encoding='utf-8') as stream:
+            json.dump(meta, stream, indent=2)
+            stream.write('\n')
+
+
+def parse_args(argv=None):
+    """Command line: ``--config``, ``--set key=value`` (repeatable), ``--resume``."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--config', default='params/chain_tuning.yaml',
+                        help='YAML with ChainTuningConfig fields (default %(default)s)')
+    parser.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
+                        help='override one field (YAML value), repeatable')
+    parser.add_argument('--resume', help='checkpoint to resume from (its config is used)')
+    return parser.parse_args(argv)
+
+
+def main(argv=None):
+    """Console entry point (``ros2 run usv_policy chain_tune``); returns the exit code.
+
+    A bad option or file is reported in one line (exit code 2); Ctrl-C stops the run and
+    points at the newest checkpoint (exit 130).
+    """
+    return run_command('chain_tune', run, argv)
+
+
+def run(argv=None):
+    """Tune, checkpoint and export; return the export directory."""
+    args = parse_args(argv)
+    checkpoint = None
+    if args.resume:
+        checkpoint = torch.load(args.resume, weights_only=False)
+        config = ChainTuningConfig(**checkpoint['config'])
+        for item in args.set:
+            key, _, value = item.partition('=')
+            if key not in EXPORT_OPTIONS:
+                raise ValueError(f'{key}: a resumed run keeps the config of its checkpoint; '
+                                 f'only {list(EXPORT_OPTIONS)} can be set')
+            setattr(config, key, value)
+    else:
+        config = ChainTuningConfig.from_yaml(args.config, args.set)
+    if not config.run_name:
+        config.run_name = f'chain-seed{config.seed}-{time.strftime("%Y%m%d-%H%M%S")}'
+    torch.set_num_threads(config.threads)
+    rng = seed_everything(config.seed)
+
+    # The source actors, loaded and validated by the policy nodes' loader.
+    limits = kinematics.VesselLimits.from_yaml(config.vessels)
+    layout = model_follower_layout(config.init_from)
+    leader = load_actor(config.init_from, 'leader', layout, limits).module
+    followers = {role: trainable_actor(load_actor(config.init_from, role, layout, limits))
+                 for role in FOLLOWER_ROLES}
+    parameters = [p for role in FOLLOWER_ROLES for p in followers[role].parameters()]
+    optimizer = torch.optim.Adam(parameters, lr=config.lr)
+    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, config.iterations)
+
+    # Episodes: the trainer's env (goals, slots and start offsets) with this stage's options.
+    formation = formation_lib.load_formation(config.formation)
+    envs = TrainingFormation(episode_options(config, layout), formation, limits, rng)
+    rollout = ChainRollout(formation, limits, leader, followers, layout)
+
+    start, elapsed_before, history = 0, 0.0, []
+    if checkpoint is not None:
+        for role in FOLLOWER_ROLES:
+            followers[role].load_state_dict(checkpoint[role])
+        optimizer.load_state_dict(checkpoint['optimizer'])
+        schedule.load_state_dict(checkpoint['schedule'])
+        rng.bit_generator.state = checkpoint['numpy_rng']
+        envs.env._rng.bit_generator.state = checkpoint['env_rng']
+        start, elapsed_before = checkpoint['iteration'], checkpoint['elapsed']
+        history = checkpoint['history']
+        print(f'resumed {args.resume} at iteration {start}', flush=True)
+    run_dir = os.path.join(config.checkpoint_dir, config.run_name)
+    os.makedirs(run_dir, exist_ok=True)
+    print(f'run {config.run_name}: {config.iterations} iterations x {config.num_envs} '
+          f'rollouts of {config.max_steps} samples, from {config.init_from}', flush=True)
+
+    def save_checkpoint(iteration, elapsed):
+        state = {'config': dataclasses.asdict(config), 'iteration': iteration,
+                 'elapsed': elapsed, 'history': history,
+                 'optimizer': optimizer.state_dict(), 'schedule': schedule.state_dict(),
+                 'numpy_rng': rng.bit_generator.state,
+                 'env_rng': envs.env._rng.bit_generator.state,
+                 **{role: followers[role].state_dict() for role in FOLLOWER_ROLES}}
+        tmp = os.path.join(run_dir, 'latest.pt.tmp')
+        torch.save(state, tmp)
+        os.replace(tmp, os.path.join(run_dir, 'latest.pt'))
+
+    t0 = time.time()
+    last_log = -math.inf
+    for iteration in range(start, config.iterations):
+        state, distance, angle, goal = draw_episodes(envs)
+        states, active = rollout.run(state, distance, angle, goal, config.max_steps,
+                                     config.goal_tolerance)
+        distance_error, angle_error = rollout.errors(states, distance, angle)
+        loss = (chain_loss(distance_error, angle_error, active, config)
+                + separation_penalty(states, active, config))
+        optimizer.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(parameters, config.grad_clip)
+        optimizer.step()
+        schedule.step()
+        history.append(summarize_batch(loss, distance_error, angle_error, active, config))
+        elapsed = elapsed_before + time.time() - t0
+        done = iteration + 1
+        if done % config.checkpoint_every == 0 or done == config.iterations:
+            save_checkpoint(done, elapsed)
+        if time.time() - last_log >= config.log_every_s or done == config.iterations:
+            last_log = time.time()
+            recent = np.array(history[-20:])
+            per_iteration = (time.time() - t0) / (done - start)
+            print(f'iteration {done}/{config.iterations} loss {recent[:, 0].mean():.3f} '
+                  f'derr {recent[:, 1].mean():.2f}m aerr {recent[:, 2].mean():.2f}deg '
+                  f'elapsed {elapsed:.0f}s eta {per_iteration * (config.iterations - done):.0f}s',
+                  flush=True)
+    elapsed = elapsed_before + time.time() - t0
+    record = {'config': dataclasses.asdict(config), 'iterations': config.iterations,
+              'wall_time_s': round(elapsed, 1),
+              'final_loss': float(np.mean([h[0] for h in history[-20:]])),
+              'source': config.init_from}
+    export(followers, config.init_from, config, config.export_dir, record)
+    print(f'done in {elapsed:.0f} s; exported {config.export_dir}', flush=True)
+    return config.export_dir
+
+
+def summarize_batch(loss, distance_error, angle_error, active, config):
+    """``[loss, mean |d err| m, mean |angle err| deg]`` over the counted samples."""
+    weight = active[config.loss_start:, :, None].expand_as(distance_error[config.loss_start:])
+    total = weight.sum().clamp(min=1.0)
+    with torch.no_grad():
+        return [float(loss.detach()),
+                float((distance_error[config.loss_start:].abs() * weight).sum() / total),
+                math.degrees(float((angle_error[config.loss_start:].abs() * weight).sum()
+                                   / total))]
+
+
+if __name__ == '__main__':
+    sys.exit(main())

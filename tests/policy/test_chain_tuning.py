@@ -1,0 +1,202 @@
+"""Chain tuning against the core, the evaluator and itself.
+
+Its torch eq. (1) and observations equal the core's, its rollout equals the evaluator's, and
+a short run descends, exports loadable actors and resumes exactly.
+"""
+
+import dataclasses
+import filecmp
+import json
+import os
+
+import numpy as np
+import pytest
+import torch
+from usv_formation import kinematics, mdp, metrics
+from usv_formation.formation import load_formation
+from usv_policy import chain_tuning
+from usv_policy.actor import load_actor, load_actors
+from usv_policy.rollout import DdpgController, run_formation
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+MODELS = os.path.join(ROOT, 'models')
+LIMITS = kinematics.VesselLimits.from_yaml(os.path.join(ROOT, 'params', 'vessels.yaml'))
+
+
+def random_states(rng, shape):
+    state = np.empty(shape + (4,))
+    state[..., :2] = rng.uniform(-300.0, 300.0, shape + (2,))
+    state[..., 2] = rng.uniform(1.0, 9.0, shape)
+    state[..., 3] = rng.uniform(-np.pi, np.pi, shape)
+    return state
+
+
+def test_torch_step_is_the_cores_eq_1():
+    rng = np.random.default_rng(0)
+    state = random_states(rng, (64, 3))
+    accel = rng.uniform(-3.0, 3.0, (64, 3))
+    turn_rate = rng.uniform(-0.3, 0.3, (64, 3))
+    bounds = kinematics.action_bounds([True, False, False], LIMITS)
+    expected = kinematics.step(state, accel, turn_rate, bounds, LIMITS.sample_time)
+    tensors = {name: torch.as_tensor(np.minimum(getattr(bounds, name), 1e30))
+               for name in ('accel_max', 'turn_rate_max', 'speed_min', 'speed_max')}
+    got = chain_tuning.step(torch.as_tensor(state), torch.as_tensor(accel),
+                            torch.as_tensor(turn_rate), type('B', (), tensors),
+                            LIMITS.sample_time)
+    np.testing.assert_allclose(got.numpy(), expected, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize('layout', sorted(mdp.FOLLOWER_LAYOUTS))
+def test_torch_observation_is_the_cores(layout):
+    rng = np.random.default_rng(1)
+    own, followed, previous = (random_states(rng, (200,)) for _ in range(3))
+    side = rng.choice([-1.0, 1.0], 200)
+    distance = rng.uniform(20.0, 50.0, 200)
+    angle = rng.uniform(2.0, 3.0, 200)
+    expected = mdp.follower_observation(own, followed, side, distance, angle,
+                                        LIMITS.formation_speed, layout, previous,
+                                        LIMITS.sample_time)
+    got = chain_tuning.follower_observation(
+        *(torch.as_tensor(a) for a in (own, followed, side, distance, angle)),
+        LIMITS.formation_speed, layout, torch.as_tensor(previous), LIMITS.sample_time)
+    np.testing.assert_allclose(got.numpy(), expected, rtol=0, atol=1e-9)
+
+
+def shipped_rollout(formation, dtype=torch.float64):
+    layout = chain_tuning.model_follower_layout(MODELS)
+    leader = load_actor(MODELS, 'leader', layout, LIMITS).module
+    followers = {role: chain_tuning.trainable_actor(load_actor(MODELS, role, layout, LIMITS))
+                 for role in chain_tuning.FOLLOWER_ROLES}
+    return chain_tuning.ChainRollout(formation, LIMITS, leader, followers, layout, dtype)
+
+
+def test_rollout_is_the_evaluators_run():
+    formation = load_formation(os.path.join(ROOT, 'params', 'formations', 'case2.yaml'))
+    goal = (480.0, 300.0)
+    controller = DdpgController(formation, LIMITS, MODELS, 'relative')
+    expected = run_formation(formation, goal, controller, LIMITS, 300)
+    rollout = shipped_rollout(formation)
+    with torch.no_grad():
+        states, active = rollout.run(
+            torch.as_tensor(formation.initial_state())[None],
+            torch.as_tensor(formation.topology().distance[1:])[None],
+            torch.as_tensor(formation.topology().angle[1:])[None],
+            torch.tensor([goal], dtype=torch.float64), len(expected) + 5, 5.0)
+    counted = int(active[:, 0].sum())
+    assert counted == len(expected)
+    np.testing.assert_allclose(states[:counted, 0].numpy(), expected, rtol=0, atol=1e-4)
+    distance_error, angle_error = rollout.errors(
+        states[:counted, 0], torch.as_tensor(formation.topology().distance[1:]),
+        torch.as_tensor(formation.topology().angle[1:]))
+    core_distance, core_angle = metrics.follower_errors(formation, expected)
+    np.testing.assert_allclose(distance_error.numpy(), core_distance, atol=1e-4)
+    np.testing.assert_allclose(angle_error.numpy(), core_angle, atol=1e-6)
+    # The 'bar' objective is the evaluator's score of the run.
+    config = chain_tuning.ChainTuningConfig(objective='bar', angle_scale_deg=2.0)
+    followers = metrics.summarize_run(formation, expected, goal, LIMITS)['followers'].values()
+    score = np.mean([f['mean_abs_distance_error_m'] ** 2
+                     + (f['mean_abs_angle_error_deg'] / 2.0) ** 2 for f in followers])
+    loss = chain_tuning.chain_loss(distance_error[:, None], angle_error[:, None],
+                                   active[:counted, :1], config, smooth=0.0)
+    assert float(loss) == pytest.approx(score, rel=1e-5)
+
+
+def test_gradient_steps_lower_the_loss_of_a_batch():
+    config = chain_tuning.ChainTuningConfig(max_steps=30, loss_start=5)
+    formation = load_formation(os.path.join(ROOT, config.formation))
+    rollout = shipped_rollout(formation, torch.float32)
+    envs = chain_tuning.TrainingFormation(
+        chain_tuning.episode_options(dataclasses.replace(config, num_envs=8), 'relative'),
+        formation, LIMITS,
+        np.random.default_rng(4))
+    batch = chain_tuning.draw_episodes(envs)
+    parameters = [p for module in rollout.followers.values() for p in module.parameters()]
+    optimizer = torch.optim.Adam(parameters, lr=1e-4)
+    losses = []
+    for _ in range(15):
+        states, active = rollout.run(*batch, config.max_steps, config.goal_tolerance)
+        loss = chain_tuning.chain_loss(*rollout.errors(states, batch[1], batch[2]), active,
+                                       config)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        losses.append(float(loss.detach()))
+    assert losses[-1] < 0.9 * losses[0]
+
+
+def tune(tmp_path, name, *overrides):
+    return chain_tuning.main([
+        '--config', os.path.join(ROOT, 'params', 'chain_tuning.yaml'),
+        '--set', f'init_from={MODELS}', '--set', f'export_dir={tmp_path / name}',
+        '--set', f'checkpoint_dir={tmp_path / "checkpoints"}', '--set', f'run_name={name}',
+        '--set', 'num_envs=4', '--set', 'max_steps=20', '--set', 'iterations=4',
+        '--set', 'checkpoint_every=2', *overrides])
+
+
+def state_of(directory, role):
+    return load_actor(str(directory), role, 'relative', LIMITS).module.state_dict()
+
+
+def test_short_run_exports_tuned_followers_and_the_same_leader(tmp_path):
+    assert tune(tmp_path, 'smoke') == 0
+    out = tmp_path / 'smoke'
+    actors = load_actors(str(out), 'relative', LIMITS)
+    assert set(actors) == {'leader', 'left', 'right'}
+    assert filecmp.cmp(out / 'leader.pt', os.path.join(MODELS, 'leader.pt'), shallow=False)
+    for role in chain_tuning.FOLLOWER_ROLES:
+        tuned, source = state_of(out, role), state_of(MODELS, role)
+        assert not torch.equal(tuned['net.4.weight'], source['net.4.weight'])
+        torch.testing.assert_close(tuned['obs_scale'], source['obs_scale'])
+        meta = json.loads((out / f'{role}.json').read_text())
+        assert meta['chain_tuning']['iterations'] == 4
+        assert meta['chain_tuning']['source'] == MODELS
+        assert 'evaluation' not in meta and meta['training_config']['seed'] == 3
+
+
+def test_resume_after_ctrl_c_continues_exactly(tmp_path, monkeypatch):
+    assert tune(tmp_path, 'whole') == 0
+    summarize = chain_tuning.summarize_batch
+    calls = []
+
+    def interrupt_at_the_third_iteration(*args):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return summarize(*args)
+
+    monkeypatch.setattr(chain_tuning, 'summarize_batch', interrupt_at_the_third_iteration)
+    assert tune(tmp_path, 'split') == 130
+    monkeypatch.setattr(chain_tuning, 'summarize_batch', summarize)
+    checkpoint = tmp_path / 'checkpoints' / 'split' / 'latest.pt'
+    assert torch.load(checkpoint, weights_only=False)['iteration'] == 2
+    assert chain_tuning.main(['--resume', str(checkpoint),
+                              '--set', f'export_dir={tmp_path / "resumed"}']) == 0
+    for role in chain_tuning.FOLLOWER_ROLES:
+        whole, resumed = state_of(tmp_path / 'whole', role), state_of(tmp_path / 'resumed', role)
+        for key in whole:
+            torch.testing.assert_close(resumed[key], whole[key], rtol=0, atol=0)
+
+
+@pytest.mark.parametrize('override, named', [
+    ('loss_start=50', 'loss_start'),
+    ('init_from=/nonexistent/models', '/nonexistent/models'),
+    ('angle_scale_deg=0', 'angle_scale_deg'),
+    ('no_such_option=1', 'no_such_option'),
+])
+def test_bad_options_are_refused_by_name(tmp_path, capsys, override, named):
+    assert tune(tmp_path, 'bad', '--set', override) == 2
+    assert named in capsys.readouterr().err
+    assert not (tmp_path / 'bad').exists()
+
+
+def test_separation_penalty_counts_close_pairs_only():
+    config = chain_tuning.ChainTuningConfig(separation_m=10.0, separation_weight=2.0)
+    states = torch.zeros(2, 1, 3, 4)
+    states[:, 0, 1, 0] = torch.tensor([5.0, 20.0])    # vessel 1: 5 m, then 20 m from vessel 0
+    states[:, 0, 2, 0] = 100.0
+    active = torch.ones(2, 1)
+    penalty = chain_tuning.separation_penalty(states, active, config)
+    assert float(penalty) == pytest.approx(2.0 * 0.25 / 2, rel=1e-4)
+    off = chain_tuning.separation_penalty(states, active,
+                                          dataclasses.replace(config, separation_m=0.0))
+    assert float(off) == 0.0
