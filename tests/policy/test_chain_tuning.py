@@ -14,7 +14,7 @@ import pytest
 import torch
 from usv_formation import kinematics, mdp, metrics
 from usv_formation.formation import load_formation
-from usv_policy import chain_tuning
+from usv_policy import chain_tuning, report
 from usv_policy.actor import load_actor, load_actors
 from usv_policy.rollout import DdpgController, run_formation
 
@@ -151,6 +151,12 @@ def test_short_run_exports_tuned_followers_and_the_same_leader(tmp_path):
         assert meta['chain_tuning']['iterations'] == 4
         assert meta['chain_tuning']['source'] == MODELS
         assert 'evaluation' not in meta and meta['training_config']['seed'] == 3
+    history = np.load(tmp_path / 'checkpoints' / 'smoke' / 'history.npy')
+    assert history.shape == (4, 3) and np.isfinite(history).all()
+    written = report.plot_chain_runs([str(tmp_path / 'checkpoints' / 'smoke')],
+                                     str(tmp_path / 'figures'), window=2)
+    assert [os.path.basename(p) for p in written] == ['stage4_chain.png']
+    assert os.path.getsize(written[0]) > 0
 
 
 def test_resume_after_ctrl_c_continues_exactly(tmp_path, monkeypatch):

@@ -84,6 +84,10 @@ class ChainTuningConfig:
             cost to the vessels around it.
         iterations, lr, grad_clip: Adam steps, its initial learning rate (cosine decay to
             zero over the iterations) and the gradient-norm clip.
+
+    Bookkeeping: ``seed`` (python, numpy and torch; the episodes), ``run_name``,
+    ``checkpoint_dir`` and ``checkpoint_every`` (iterations), ``log_every_s`` (progress
+    lines) and ``threads`` (torch threads; 1 keeps a run deterministic on this machine).
     """
 
     seed: int = 3
@@ -485,6 +489,8 @@ def run(argv=None):
                   f'elapsed {elapsed:.0f}s eta {per_iteration * (config.iterations - done):.0f}s',
                   flush=True)
     elapsed = elapsed_before + time.time() - t0
+    # One row per iteration: loss, mean |d err| (m), mean |angle err| (deg); usv_policy.report.
+    np.save(os.path.join(run_dir, 'history.npy'), np.array(history))
     record = {'config': dataclasses.asdict(config), 'iterations': config.iterations,
               'wall_time_s': round(elapsed, 1),
               'final_loss': float(np.mean([h[0] for h in history[-20:]])),
@@ -495,7 +501,10 @@ def run(argv=None):
 
 
 def summarize_batch(loss, distance_error, angle_error, active, config):
-    """``[loss, mean |d err| m, mean |angle err| deg]`` over the counted samples."""
+    """``[loss, mean |d err| m, mean |angle err| deg]``, errors from ``loss_start`` on.
+
+    The errors are for the progress lines only, on every objective the same window.
+    """
     weight = active[config.loss_start:, :, None].expand_as(distance_error[config.loss_start:])
     total = weight.sum().clamp(min=1.0)
     with torch.no_grad():

@@ -5,12 +5,14 @@ r"""Fig. 10 style training curves over several seeds, from the trainer's ``episo
     python -m usv_policy.report checkpoints/ship-seed1 checkpoints/ship-seed2 ... \\
         --out models
     python -m usv_policy.report checkpoints/deep-seed1 ... --out models --prefix stage2
+    python -m usv_policy.report --chain checkpoints/chain-seed3 ... --out models
 
 Each run directory holds ``episodes.npy`` with one row per finished episode: steps, goal
 reached, the leader's return, every follower's return, mean |distance error| (m) and mean
 |angle error| (deg). Curves are smoothed with a moving average and drawn per seed. The
 figures are ``<prefix>_steps.png``, ``<prefix>_rewards.png`` and ``<prefix>_errors.png``, so a
-curriculum stage on another formation (other followers) gets its own set.
+curriculum stage on another formation (other followers) gets its own set. With ``--chain``
+the runs are :mod:`usv_policy.chain_tuning` runs and the figure is ``stage4_chain.png``.
 """
 
 import argparse
@@ -71,15 +73,52 @@ def plot_runs(run_dirs, out_dir, window=50, prefix='training'):
     return written
 
 
+def plot_chain_runs(run_dirs, out_dir, window=20, prefix='stage4'):
+    """Write ``<prefix>_chain.png``: loss and errors per iteration of chain-tuning runs.
+
+    Each run directory holds ``history.npy`` (:mod:`usv_policy.chain_tuning`), one row per
+    iteration: the loss, mean |distance error| (m) and mean |angle error| (deg) of its batch.
+    """
+    import matplotlib
+
+    matplotlib.use('Agg')
+    from matplotlib import pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(12.6, 3.4))
+    for run_dir in run_dirs:
+        history = np.load(os.path.join(run_dir, 'history.npy'))
+        for ax, column in zip(axes, range(3)):
+            ax.plot(smooth(history[:, column], window), lw=1,
+                    label=os.path.basename(os.path.normpath(run_dir)))
+    for ax, label in zip(axes, ('loss', 'mean |distance error| (m)', 'mean |angle error| (deg)')):
+        ax.set(xlabel='iteration', ylabel=label)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f'chain tuning per iteration (moving average of {window})')
+    fig.tight_layout()
+    os.makedirs(out_dir, exist_ok=True)
+    path = os.path.join(out_dir, f'{prefix}_chain.png')
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return [path]
+
+
 def main(argv=None):
     """Command-line entry point."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('runs', nargs='+', help='run directories with episodes.npy')
     parser.add_argument('--out', default='models')
     parser.add_argument('--window', type=int, default=50)
-    parser.add_argument('--prefix', default='training', help='file name prefix of the figures')
+    parser.add_argument('--prefix', default=None,
+                        help='file name prefix of the figures (default training, or stage4)')
+    parser.add_argument('--chain', action='store_true',
+                        help='the runs are chain-tuning runs (history.npy)')
     args = parser.parse_args(argv)
-    for path in plot_runs(args.runs, args.out, args.window, args.prefix):
+    if args.chain:
+        paths = plot_chain_runs(args.runs, args.out, args.window, args.prefix or 'stage4')
+    else:
+        paths = plot_runs(args.runs, args.out, args.window, args.prefix or 'training')
+    for path in paths:
         print(path)
     return 0
 
