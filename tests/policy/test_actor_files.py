@@ -20,19 +20,10 @@ def shipped_layout():
         return json.load(stream)['observation_layout']['name']
 
 
-def eager_copy(scripted):
-    """Rebuild the eager module from the scripted module's tensors."""
-    state = scripted.state_dict()
-    count = len([k for k in state if k.endswith('.weight')])
-    weights = [state[f'net.{2 * i}.weight'].t() for i in range(count)]
-    biases = [state[f'net.{2 * i}.bias'] for i in range(count)]
-    return ExportedActor(weights, biases, state['obs_scale'], state['action_bound'])
-
-
 @pytest.mark.parametrize('role', ROLES)
 def test_shipped_actor_loads_and_matches_eager(role):
     actor = load_actor(MODELS, role, shipped_layout(), LIMITS)
-    eager = eager_copy(actor.module)
+    eager = ExportedActor.from_state_dict(actor.module.state_dict())
     obs = torch.from_numpy(np.random.default_rng(0).normal(size=(256, actor.layout.size))
                            .astype(np.float32))
     with torch.no_grad():

@@ -60,6 +60,14 @@ class ExportedActor(nn.Module):
         self.register_buffer('obs_scale', obs_scale.float())
         self.register_buffer('action_bound', action_bound.float())
 
+    @classmethod
+    def from_state_dict(cls, state, feedforward_index=-1):
+        """Rebuild the module from the ``state_dict()`` of a saved one (e.g. a shipped file)."""
+        linear = sorted({int(key.split('.')[1]) for key in state if key.startswith('net.')})
+        return cls([state[f'net.{i}.weight'].t() for i in linear],
+                   [state[f'net.{i}.bias'] for i in linear], state['obs_scale'],
+                   state['action_bound'], feedforward_index)
+
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """Map raw observations to physical actions (same leading shape)."""
         action = torch.tanh(self.net(obs * self.obs_scale)) * self.action_bound

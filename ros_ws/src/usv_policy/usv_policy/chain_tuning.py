@@ -213,13 +213,9 @@ def follower_observation(state_n, state_m, side, distance_req, angle_req, format
 
 def trainable_actor(actor):
     """Return an eager, trainable :class:`ExportedActor` equal to a loaded actor's module."""
-    state = actor.module.state_dict()
-    linear = sorted({key.split('.')[1] for key in state if key.startswith('net.')}, key=int)
     feedforward = actor.metadata.get('turn_rate_feedforward')
-    module = ExportedActor(
-        [state[f'net.{i}.weight'].t() for i in linear], [state[f'net.{i}.bias'] for i in linear],
-        state['obs_scale'], state['action_bound'],
-        actor.layout.fields.index(feedforward) if feedforward else -1)
+    module = ExportedActor.from_state_dict(
+        actor.module.state_dict(), actor.layout.fields.index(feedforward) if feedforward else -1)
     module.train()
     return module
 
