@@ -306,15 +306,25 @@ def chain_loss(distance_error, angle_error, active, config, smooth=1e-3):
     """
     distance = torch.sqrt((distance_error / config.distance_scale_m) ** 2 + smooth)
     angle = torch.sqrt((angle_error / math.radians(config.angle_scale_deg)) ** 2 + smooth)
-    sample = torch.arange(active.shape[0])[:, None]
     if config.objective == 'bar':
         length = active.sum(0).long() - 1
-        window = (active * (sample >= (length // 2)[None, :]))[..., None]
+        window = counted_samples(active, (length // 2)[None, :])
         count = window.sum(0).clamp(min=1.0)
         return ((((distance * window).sum(0) / count) ** 2
                  + ((angle * window).sum(0) / count) ** 2).mean())
-    window = (active * (sample >= config.loss_start))[..., None].expand_as(distance)
-    return ((distance + angle) * window).sum() / window.sum().clamp(min=1.0)
+    return window_mean(distance + angle, counted_samples(active, config.loss_start))
+
+
+def counted_samples(active, first):
+    """Weights ``(S + 1, K, 1)``: 1 for the active samples from sample ``first`` on."""
+    sample = torch.arange(active.shape[0])[:, None]
+    return (active * (sample >= first))[..., None]
+
+
+def window_mean(values, window):
+    """Mean of ``values`` ``(S + 1, K, F)`` over the samples ``window`` weights."""
+    window = window.expand_as(values)
+    return (values * window).sum() / window.sum().clamp(min=1.0)
 
 
 def separation_penalty(states, active, config):
@@ -347,23 +357,20 @@ def draw_episodes(envs):
             torch.as_tensor(env.goal, dtype=torch.float32))
 
 
-def export(followers, source, config, out_dir, record):
+def export(followers, source, out_dir, record):
     """Write the tuned follower actors and the source's leader to ``out_dir``."""
     os.makedirs(out_dir, exist_ok=True)
-    for role in ('leader', *FOLLOWER_ROLES):
-        meta_path = os.path.join(source, f'{role}.json')
-        if role == 'leader':
-            if os.path.abspath(source) != os.path.abspath(out_dir):
-                for suffix in ('.pt', '.json'):
-                    shutil.copyfile(os.path.join(source, role + suffix),
-                                    os.path.join(out_dir, role + suffix))
-            continue
+    if os.path.abspath(source) != os.path.abspath(out_dir):
+        for suffix in ('.pt', '.json'):
+            shutil.copyfile(os.path.join(source, 'leader' + suffix),
+                            os.path.join(out_dir, 'leader' + suffix))
+    for role in FOLLOWER_ROLES:
         with warnings.catch_warnings():
             # TorchScript is deprecated in torch 2.13 but is the format the nodes load.
             warnings.simplefilter('ignore', DeprecationWarning)
             scripted = torch.jit.script(followers[role].eval())
         scripted.save(os.path.join(out_dir, f'{role}.pt'))
-        with open(meta_path, encoding='utf-8') as stream:
+        with open(os.path.join(source, f'{role}.json'), encoding='utf-8') as stream:
             meta = json.load(stream)
         # The source's figures describe the untuned actors; `evaluate --record` adds new ones.
         meta.pop('evaluation', None)
@@ -491,7 +498,7 @@ def run(argv=None):
               'wall_time_s': round(elapsed, 1),
               'final_loss': float(np.mean([h[0] for h in history[-20:]])),
               'source': config.init_from}
-    export(followers, config.init_from, config, config.export_dir, record)
+    export(followers, config.init_from, config.export_dir, record)
     print(f'done in {elapsed:.0f} s; exported {config.export_dir}', flush=True)
     return config.export_dir
 
@@ -501,13 +508,10 @@ def summarize_batch(loss, distance_error, angle_error, active, config):
 
     The errors are for the progress lines only, on every objective the same window.
     """
-    weight = active[config.loss_start:, :, None].expand_as(distance_error[config.loss_start:])
-    total = weight.sum().clamp(min=1.0)
+    window = counted_samples(active, config.loss_start)
     with torch.no_grad():
-        return [float(loss.detach()),
-                float((distance_error[config.loss_start:].abs() * weight).sum() / total),
-                math.degrees(float((angle_error[config.loss_start:].abs() * weight).sum()
-                                   / total))]
+        return [float(loss.detach()), float(window_mean(distance_error.abs(), window)),
+                math.degrees(float(window_mean(angle_error.abs(), window)))]
 
 
 if __name__ == '__main__':
