@@ -37,6 +37,11 @@ def test_ou_noise_statistics_and_seeding():
 def test_config_overrides_and_unknown_keys(tmp_path):
     config = train.TrainConfig.from_yaml(None, ['num_envs=3', 'tau=0.01', 'hidden=[8, 8]'])
     assert config.num_envs == 3 and config.tau == 0.01 and config.hidden == [8, 8]
+    # YAML 1.1 reads an exponent without a dot as a string; a float option still takes it.
+    assert train.TrainConfig.from_yaml(None, ['actor_lr=1e-4']).actor_lr == 1e-4
+    for bad in ('actor_lr=fast', 'actor_lr=true', 'num_envs=1e3'):
+        with pytest.raises(ValueError, match=bad.partition('=')[0]):
+            train.TrainConfig.from_yaml(None, [bad])
     try:
         train.TrainConfig.from_yaml(None, ['no_such_option=1'])
     except ValueError as error:

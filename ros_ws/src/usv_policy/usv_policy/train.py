@@ -22,6 +22,7 @@ paper's values, and ``params/training.yaml`` states (and comments) the values we
 """
 
 import argparse
+import contextlib
 import dataclasses
 from dataclasses import dataclass, field
 import json
@@ -228,9 +229,12 @@ def load_config(cls, path, overrides=()):
     for f in dataclasses.fields(cls):
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
         value = getattr(config, f.name)
-        if type(default) is float and isinstance(value, int):
-            setattr(config, f.name, float(value))
-        elif type(value) is not type(default):
+        if type(default) is float and type(value) in (int, str):
+            # YAML 1.1 reads 1e-4 (no dot) as a string; a float option takes it as a number.
+            with contextlib.suppress(ValueError):
+                value = float(value)
+                setattr(config, f.name, value)
+        if type(value) is not type(default):
             raise ValueError(f'option {f.name} must be {type(default).__name__}, got {value!r}')
     return config
 
