@@ -192,3 +192,40 @@ def test_roster_errors_like_files():
                                            distance=30.0, angle=1.0))
     with pytest.raises(FormationError, match="both slots of 'usv0' are taken"):
         crowded.without_vessel('usv1')
+
+
+def test_steady_turn_speeds_of_a_first_rank_and_a_straight_run(tmp_path):
+    formation = load_formation(write(tmp_path, [
+        LEADER, follower('usv1', 'left', angle_deg=150.0, distance=30.0),
+        follower('usv2', 'right', angle_deg=120.0, distance=40.0)]))
+    assert formation.steady_turn_speeds(5.0, 0.0).tolist() == [5.0, 5.0, 5.0]
+    rate = math.radians(4.0)
+    for turn in (rate, -rate):
+        radius = 5.0 / turn
+        expected = [5.0]
+        # A first-rank slot is fixed in the leader's frame: its speed is |w| x its distance
+        # to the centre, which lies `radius` to the leader's left.
+        for side, angle, distance in ((1.0, 150.0, 30.0), (-1.0, 120.0, 40.0)):
+            x = distance * math.cos(side * math.radians(angle))
+            y = distance * math.sin(side * math.radians(angle))
+            expected.append(abs(turn) * math.hypot(x, y - radius))
+        assert formation.steady_turn_speeds(5.0, turn) == pytest.approx(expected, rel=1e-12)
+
+
+def test_steady_turn_speeds_mirror_and_chain_on_the_followed_heading():
+    echelon = load_formation(formation_file('echelon4'))
+    rate = math.radians(4.0)
+    entries = [{'id': 'usv0', 'type': 'leader', 'position': [250.0, 250.0]}]
+    for v in echelon.vessels[1:]:
+        entries.append({'id': v.id, 'type': {'left': 'right', 'right': 'left'}[v.role],
+                        'follow': v.follow, 'position': [500.0 - v.x, v.y],
+                        'distance': v.distance, 'angle_deg': math.degrees(v.angle)})
+    mirrored = parse_formation({'name': 'mirror', 'vessels': entries})
+    assert mirrored.steady_turn_speeds(5.0, rate) == pytest.approx(
+        echelon.steady_turn_speeds(5.0, -rate), rel=1e-12)
+    # Each rank of the right echelon sits further inside a right turn: its slot turns with
+    # the heading of the vessel ahead, which points further inwards rank by rank, so the
+    # third rank needs far less than a slot fixed in the leader's frame (3.4 m/s).
+    right = echelon.steady_turn_speeds(5.0, -rate)
+    assert right[1] > right[2] > right[3] and right[3] == pytest.approx(1.3, abs=0.05)
+    assert echelon.steady_turn_speeds(5.0, rate)[3] == pytest.approx(10.0, abs=0.05)

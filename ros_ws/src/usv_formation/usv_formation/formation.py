@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 
-from usv_formation.geometry import LEFT, RIGHT
+from usv_formation.geometry import LEFT, RIGHT, slot_position
 
 LEADER, LEFT_ROLE, RIGHT_ROLE = 'leader', 'left', 'right'
 ROLES = (LEADER, LEFT_ROLE, RIGHT_ROLE)
@@ -157,6 +157,33 @@ class Formation:
             angle[i] = vessel.angle
         is_leader = np.array([v.role == LEADER for v in self.vessels])
         return Topology(followed, side, distance, angle, is_leader)
+
+    def steady_turn_speeds(self, speed, turn_rate):
+        """Speed (m/s) each vessel needs to hold its slot in a steady turn of the leader.
+
+        The leader runs at ``speed`` m/s and ``turn_rate`` rad/s (> 0 turns left). With every
+        follower in its slot the formation turns as a rigid body about one centre, each
+        vessel heading along its own circle; each slot is set by the heading of the vessel
+        it follows, which in a turn is not the leader's, so the offsets are chained vessel
+        by vessel. A speed outside the followers' range means that no controller can hold
+        the slot through a long turn at that rate. Returns an array ``(N,)``, leader first.
+        """
+        if turn_rate == 0.0:
+            return np.full(len(self.vessels), float(speed))
+        radius = speed / turn_rate
+        topology = self.topology()
+        # Leader at the origin heading +x; the centre lies on its left (right) for a left
+        # (right) turn, and every vessel's velocity is turn_rate x (position - centre).
+        position = np.zeros((len(self.vessels), 2))
+        heading = np.zeros(len(self.vessels))
+        for i in range(1, len(self.vessels)):
+            m = topology.followed[i]
+            position[i] = slot_position(position[m, 0], position[m, 1], heading[m],
+                                        topology.side[i], topology.distance[i],
+                                        topology.angle[i])
+            arm = position[i] - (0.0, radius)
+            heading[i] = math.atan2(turn_rate * arm[0], -turn_rate * arm[1])
+        return abs(turn_rate) * np.hypot(position[:, 0], position[:, 1] - radius)
 
     def with_goal(self, goal):
         """Return a copy with the leader's goal ``(x, y)`` (or ``None``)."""

@@ -259,15 +259,19 @@ class ChainRollout:
             self.layout, previous[:, self.followed], self.limits.sample_time)
         action = torch.where(self.is_left, self.followers['left'](observation.float()),
                              self.followers['right'](observation.float())).to(self.dtype)
+        return self.with_leader(state, goal, action[..., 0], action[..., 1])
+
+    def with_leader(self, state, goal, follower_accel, follower_turn_rate):
+        """Prepend the (untrained) leader's action to the followers' ``(K, F)`` actions."""
         leader = state[:, 0]
         bearing = torch.atan2(goal[:, 1] - leader[:, kinematics.Y],
                               goal[:, 0] - leader[:, kinematics.X])
         with torch.no_grad():
             leader_turn = self.leader(
                 wrap_angle(bearing - leader[:, kinematics.HEADING])[:, None].float())
-        accel = torch.cat([torch.zeros_like(leader_turn), action[..., 0]], 1)
-        turn_rate = torch.cat([leader_turn, action[..., 1]], 1)
-        return accel.to(self.dtype), turn_rate.to(self.dtype)
+        accel = torch.cat([torch.zeros_like(leader_turn).to(self.dtype), follower_accel], 1)
+        turn_rate = torch.cat([leader_turn.to(self.dtype), follower_turn_rate], 1)
+        return accel, turn_rate
 
     def run(self, state, distance, angle, goal, steps, goal_tolerance):
         """Roll out ``steps`` samples; return the states ``(S + 1, K, N, 4)`` and ``active``.

@@ -1,0 +1,40 @@
+"""The open-loop bound scores the evaluator's run and only ever improves on it."""
+
+import importlib.util
+import json
+import os
+
+from usv_formation import kinematics, metrics
+from usv_formation.formation import load_formation
+from usv_policy.rollout import DdpgController, run_formation
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+SPEC = importlib.util.spec_from_file_location(
+    'open_loop_bound', os.path.join(ROOT, 'benchmarks', 'open_loop_bound.py'))
+open_loop_bound = importlib.util.module_from_spec(SPEC)
+SPEC.loader.exec_module(open_loop_bound)
+
+
+def test_bound_starts_from_the_evaluators_run_and_lowers_the_bar_score(tmp_path):
+    formation_path = os.path.join(ROOT, 'params', 'formations', 'case2.yaml')
+    out = tmp_path / 'bound.json'
+    assert open_loop_bound.main(['--formation', formation_path, '--goal', '480,300',
+                                 '--iterations', '300', '--json', str(out)]) == 0
+    report = json.loads(out.read_text())
+    run, = report['runs']
+    limits = kinematics.VesselLimits.from_yaml(os.path.join(ROOT, 'params', 'vessels.yaml'))
+    formation = load_formation(formation_path)
+    controller = DdpgController(formation, limits, os.path.join(ROOT, 'models'), 'relative')
+    states = run_formation(formation, (480.0, 300.0), controller, limits, 300)
+    expected = metrics.summarize_run(formation, states, (480.0, 300.0), limits)
+    assert run['steps'] == expected['steps']
+    for vid, follower in expected['followers'].items():
+        assert abs(run['actors'][vid][0] - follower['mean_abs_distance_error_m']) < 1e-3
+        assert abs(run['actors'][vid][1] - follower['mean_abs_angle_error_deg']) < 1e-3
+    score = sum(d ** 2 + (a / 2.0) ** 2 for d, a in run['actors'].values()) / 4
+    # 300 Adam steps from the actors' actions lower the bar score by a margin; the scores of
+    # the optimised run are recomputed by the core's metrics.
+    bound = sum(d ** 2 + (a / 2.0) ** 2 for d, a in run['open_loop'].values()) / 4
+    assert bound < 0.7 * score
+    assert run['open_loop_loss'] < run['actors_loss']
+    assert report['inside']['open_loop'] >= report['inside']['actors']
