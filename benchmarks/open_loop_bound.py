@@ -11,7 +11,8 @@ The optimised actions know the leader's whole path in advance, which no causal c
 does, and gradient descent finds a local optimum. So the result is an achievable point, not
 a proof of the best one: a follower that the bound puts inside the bar and the actors leave
 outside is missed by the controller, not by the physics (speed, acceleration and turn-rate
-limits). Usage::
+limits). The objective has no separation term; both runs' closest approach of two vessels
+is reported beside the errors. Usage::
 
     python benchmarks/open_loop_bound.py --formation params/formations/diamond8.yaml
         --goal 480,300 [--goal X,Y ...] [--models models] [--iterations 3000]
@@ -71,10 +72,14 @@ def actor_rollout(formation, limits, models):
 
 
 def scored(formation, states, goal, limits):
-    """``{follower id: [mean |d err| m, mean |angle err| deg]}`` by the core's metrics."""
+    """Return the core's scores of one run, ``({follower id: [d err m, angle err deg]}, sep)``.
+
+    The errors are the mean absolute ones of the run's second half; ``sep`` is its closest
+    approach of two vessels (m).
+    """
     summary = metrics.summarize_run(formation, states, goal, limits, GOAL_TOLERANCE)
-    return {vid: [f['mean_abs_distance_error_m'], f['mean_abs_angle_error_deg']]
-            for vid, f in summary['followers'].items()}
+    return ({vid: [f['mean_abs_distance_error_m'], f['mean_abs_angle_error_deg']]
+             for vid, f in summary['followers'].items()}, summary['min_separation_m'])
 
 
 def bound(formation, goal, limits, models, iterations, lr):
@@ -122,9 +127,11 @@ def bound(formation, goal, limits, models, iterations, lr):
     with torch.no_grad():
         rollout.accel, rollout.turn_rate = best[1]
         final, _ = rollout.run(start, distance, angle, target, samples - 1, GOAL_TOLERANCE)
-    return {'steps': samples - 1,
-            'actors': scored(formation, states[:, 0].numpy(), goal, limits),
-            'open_loop': scored(formation, final[:, 0].numpy(), goal, limits),
+    actors_errors, actors_separation = scored(formation, states[:, 0].numpy(), goal, limits)
+    bound_errors, bound_separation = scored(formation, final[:, 0].numpy(), goal, limits)
+    return {'steps': samples - 1, 'actors': actors_errors, 'open_loop': bound_errors,
+            'actors_min_separation_m': actors_separation,
+            'open_loop_min_separation_m': bound_separation,
             'actors_loss': losses[0], 'open_loop_loss': best[0]}
 
 
@@ -160,6 +167,9 @@ def main(argv=None):
                 print(f'{formation.name} {goal[0]:g},{goal[1]:g} {vid}: actors '
                       f'{actor[0]:.2f} m {actor[1]:.2f} deg, open loop {best[0]:.2f} m '
                       f'{best[1]:.2f} deg', flush=True)
+            print(f'{formation.name} {goal[0]:g},{goal[1]:g} closest approach: actors '
+                  f'{result["actors_min_separation_m"]:.1f} m, open loop '
+                  f'{result["open_loop_min_separation_m"]:.1f} m', flush=True)
     counts = {key: sum(inside(run[key][vid]) for run in runs for vid in run[key])
               for key in ('actors', 'open_loop')}
     total = sum(len(run['actors']) for run in runs)
