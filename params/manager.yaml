@@ -6,5 +6,6 @@ formation_manager:
     default_angle_deg: 150.0       # deg, a joiner's angle when it gives none
     lost_after: 3                  # samples without a state -> vessel lost, followers move up
     leader_start: [250.0, 250.0, 90.0]  # x m, y m, heading deg of a leader joining with spawn
+    vessels: params/vessels.yaml   # limits file (Table II): slots beyond them are alerted
     simulator_timeout: 5.0         # wall s to wait for the simulator's spawn/remove answer
     executor: events               # events (EventsExecutor) | single (SingleThreadedExecutor)

@@ -6,6 +6,7 @@ from _paths import formation_file
 import pytest
 from usv_formation.formation import (CORNER_GOALS, FormationError, load_formation,
                                      parse_formation, VesselSpec)
+from usv_formation.kinematics import VesselLimits
 import yaml
 
 LEADER = {'id': 'usv0', 'type': 'leader', 'position': [250.0, 250.0]}
@@ -229,3 +230,13 @@ def test_steady_turn_speeds_mirror_and_chain_on_the_followed_heading():
     right = echelon.steady_turn_speeds(5.0, -rate)
     assert right[1] > right[2] > right[3] and right[3] == pytest.approx(1.3, abs=0.05)
     assert echelon.steady_turn_speeds(5.0, rate)[3] == pytest.approx(10.0, abs=0.05)
+
+
+def test_slots_beyond_limits_name_the_vessel_and_the_turn():
+    limits = VesselLimits()
+    assert load_formation(formation_file('case4')).slots_beyond_limits(limits) == []
+    beyond = load_formation(formation_file('echelon4')).slots_beyond_limits(limits)
+    assert [(vid, turn) for vid, turn, _ in beyond] == [('usv3', 'left')]
+    assert beyond[0][2] == pytest.approx(10.0, abs=0.05)
+    slower = VesselLimits(leader_turn_rate_max=math.radians(3.0))
+    assert load_formation(formation_file('echelon4')).slots_beyond_limits(slower) == []

@@ -97,3 +97,39 @@ def test_a_slot_changed_at_runtime_moves_the_follower(launch, watch, ros_harness
     assert watcher.assignments['usv1'][-1][1].distance == 45.0
     assert settled(watcher.last_follower_status('usv1'), 45.0, math.radians(120.0))
     assert settled(watcher.last_follower_status('usv2'), 30.0, math.radians(150.0))
+
+
+def test_a_slot_beyond_the_vessel_limits_is_alerted_once_and_kept(launch, watch, ros_harness):
+    from rclpy.qos import DurabilityPolicy
+    from rclpy.qos import QoSProfile
+    from rclpy.qos import ReliabilityPolicy
+    from std_msgs.msg import String
+    from usv_formation_msgs.srv import SetSlot
+
+    # echelon4's third rank needs 10.0 m/s to hold its slot through a left turn at the
+    # leader's 4 deg/s (followers: 1-9 m/s). No policy node runs: only the manager acts.
+    graph = launch('echelon4', FAR_GOAL, sim_params=LONG)
+    watcher = watch(graph.formation.ids)
+    alerts = []
+    watcher.node.create_subscription(
+        String, '/formation/alerts', lambda msg: alerts.append(msg.data),
+        QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                   durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    watcher.spin_until(lambda: alerts, graph)
+    assert len(alerts) == 1 and 'slot of usv3' in alerts[0], alerts
+    assert 'needs 10.0 m/s in a steady left turn' in alerts[0], alerts
+
+    def set_slot(distance, angle_deg):
+        response = call(ros_harness, watcher.node, SetSlot, '/formation/set_slot',
+                        SetSlot.Request(id='usv3', distance=distance,
+                                        angle=math.radians(angle_deg)))
+        assert response.accepted, response.reason
+        watcher.spin_until(lambda: watcher.assignments['usv3'][-1][1].distance == distance,
+                           graph)
+
+    set_slot(28.0, 170.0)   # nearly astern: feasible, nothing new to report
+    set_slot(40.0, 110.0)   # further out than before: beyond the limits again
+    watcher.spin_until(lambda: len(alerts) >= 2, graph)
+    assert 'slot of usv3' in alerts[1] and '40 m, 110 deg' in alerts[1], alerts
+    assert len(alerts) == 2, alerts
+    assert graph.alive(), graph.describe()

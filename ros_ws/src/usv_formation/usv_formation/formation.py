@@ -185,6 +185,23 @@ class Formation:
             heading[i] = math.atan2(turn_rate * arm[0], -turn_rate * arm[1])
         return abs(turn_rate) * np.hypot(position[:, 0], position[:, 1] - radius)
 
+    def slots_beyond_limits(self, limits):
+        """Followers whose slot cannot be held through a long turn at the leader's limit.
+
+        ``limits`` is a :class:`usv_formation.kinematics.VesselLimits`. Returns a list of
+        ``(vessel id, 'left' or 'right', speed needed m/s)`` for every follower whose
+        :meth:`steady_turn_speeds` at the formation speed and the leader's maximum turn rate
+        falls outside the followers' speed range; empty without a leader turn limit.
+        """
+        beyond = []
+        for direction, sign in (('left', 1.0), ('right', -1.0)):
+            speeds = self.steady_turn_speeds(limits.formation_speed,
+                                             sign * limits.leader_turn_rate_max)
+            for vessel, speed in zip(self.vessels[1:], speeds[1:]):
+                if not limits.follower_speed_min <= speed <= limits.follower_speed_max:
+                    beyond.append((vessel.id, direction, float(speed)))
+        return beyond
+
     def with_goal(self, goal):
         """Return a copy with the leader's goal ``(x, y)`` (or ``None``)."""
         return make_formation(self.name, self.vessels, goal, f'formation {self.name!r}')

@@ -21,6 +21,10 @@ sample. Rules (docs/node_graph.md):
 - the leader's loss is reported loudly (error log and ``/formation/alerts``) and nobody is
   promoted: its followers, whose followed vessel is gone, publish safe commands (hold
   heading, formation speed) until ``/formation/set_formation`` names a new leader.
+- a slot that needs a speed outside the followers' range to be held through a steady turn
+  at the leader's turn-rate limit (:meth:`Formation.slots_beyond_limits`, limits from
+  ``vessels``) is reported on ``/formation/alerts`` when it enters the roster; the roster
+  keeps it (such a shape may still be flown on straight legs and gentle turns).
 """
 
 import math
@@ -33,6 +37,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import String
+from usv_formation import kinematics
 from usv_formation import metrics
 from usv_formation.angles import wrap_angle
 from usv_formation.formation import FormationError
@@ -134,9 +139,18 @@ class ManagerNode(Node):
         declare('simulator_timeout', 5.0, 'Wall seconds to wait for the simulator to answer a '
                 'spawn or remove request; a join whose spawn is not answered is refused.',
                 check=graph.positive, float_range=(0.01, 600.0))
+        declare('vessels', 'params/vessels.yaml', 'Vessel limits file (Table II); a slot that '
+                "needs a speed outside the followers' range in a turn at the leader's limit "
+                'is reported on /formation/alerts.', read_only=True)
         graph.declare_executor(declare)
         params.check_all()
         self.params = params.values
+        try:
+            self.limits = kinematics.VesselLimits.from_yaml(
+                graph.resolve_path(self.params['vessels']))
+        except (OSError, ValueError) as error:
+            raise graph.ParameterError(f"invalid parameter 'vessels': {error}") from None
+        self._reported_slots = set()
 
         self.formation = None
         if formation_file:
@@ -227,6 +241,26 @@ class ManagerNode(Node):
         self.get_logger().info(f'roster revision {self.revision} ({why}): ' + ', '.join(
             f'{a.id}={graph.ROLE_NAMES[a.role]}' + (f'<{a.follow}' if a.follow else '')
             for a in roster.assignments))
+        self._report_slots_beyond_limits()
+
+    def _report_slots_beyond_limits(self):
+        """Alert once per slot that no controller can hold through a long turn."""
+        beyond = self.formation.slots_beyond_limits(self.limits) if self.formation else []
+        reported = set()
+        for vid, turn, speed in beyond:
+            spec = self.formation.vessel(vid)
+            key = (vid, turn, spec.follow, spec.distance, spec.angle)
+            reported.add(key)
+            if key not in self._reported_slots:
+                limits = self.limits
+                self._alert(
+                    f'slot of {vid} ({spec.role} of {spec.follow}, {spec.distance:g} m, '
+                    f'{math.degrees(spec.angle):g} deg) needs {speed:.1f} m/s in a steady '
+                    f"{turn} turn at the leader's {math.degrees(limits.leader_turn_rate_max):g}"
+                    f" deg/s, outside the followers' {limits.follower_speed_min:g}-"
+                    f'{limits.follower_speed_max:g} m/s: it cannot be held through a long '
+                    f'{turn} turn')
+        self._reported_slots = reported
 
     def _alert(self, text, error=False):
         # rclpy refuses two severities from one call site, hence two calls.
