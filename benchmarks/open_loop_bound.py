@@ -43,8 +43,8 @@ STEP_LIMIT = 300
 class OpenLoopRollout(chain_tuning.ChainRollout):
     """A :class:`ChainRollout` whose followers replay ``accel`` and ``turn_rate`` ``(S, F)``."""
 
-    def __init__(self, formation, limits, leader, accel, turn_rate):
-        super().__init__(formation, limits, leader, {}, 'relative', torch.float64)
+    def __init__(self, formation, limits, leader, layout, accel, turn_rate):
+        super().__init__(formation, limits, leader, {}, layout, torch.float64)
         self.accel = accel
         self.turn_rate = turn_rate
         self.sample = 0
@@ -61,14 +61,13 @@ class OpenLoopRollout(chain_tuning.ChainRollout):
                                 self.turn_rate[sample][None])
 
 
-def actor_rollout(formation, limits, models):
-    """Return a torch rollout of ``formation`` with the actor set in ``models``."""
+def load_models(models, limits):
+    """Return ``(layout, leader, followers)``: the actor set in ``models``, validated."""
     layout = chain_tuning.model_follower_layout(models)
     leader = load_actor(models, 'leader', layout, limits).module
     followers = {role: load_actor(models, role, layout, limits).module
                  for role in chain_tuning.FOLLOWER_ROLES}
-    return chain_tuning.ChainRollout(formation, limits, leader, followers, layout,
-                                     torch.float64)
+    return layout, leader, followers
 
 
 def scored(formation, states, goal, limits):
@@ -83,13 +82,18 @@ def scored(formation, states, goal, limits):
 
 
 def bound(formation, goal, limits, models, iterations, lr):
-    """Optimise one run's follower actions; return the actors' and the bound's scores."""
+    """Optimise one run's follower actions; return the actors' and the bound's scores.
+
+    ``models`` is :func:`load_models`' triple.
+    """
+    layout, leader, followers = models
     topology = formation.topology()
     start = torch.as_tensor(formation.initial_state())[None]
     distance = torch.as_tensor(topology.distance[1:])[None]
     angle = torch.as_tensor(topology.angle[1:])[None]
     target = torch.tensor([goal], dtype=torch.float64)
-    actors = actor_rollout(formation, limits, models)
+    actors = chain_tuning.ChainRollout(formation, limits, leader, followers, layout,
+                                       torch.float64)
     with torch.no_grad():
         states, active = actors.run(start, distance, angle, target, STEP_LIMIT, GOAL_TOLERANCE)
         samples = int(active[:, 0].sum())
@@ -99,7 +103,7 @@ def bound(formation, goal, limits, models, iterations, lr):
                                                 target) for k in range(samples - 1)))
     accel = torch.cat(accel)[:, 1:].clone().requires_grad_(True)
     turn_rate = torch.cat(turn_rate)[:, 1:].clone().requires_grad_(True)
-    rollout = OpenLoopRollout(formation, limits, actors.leader, accel, turn_rate)
+    rollout = OpenLoopRollout(formation, limits, leader, layout, accel, turn_rate)
     config = chain_tuning.ChainTuningConfig(objective='bar')
     optimizer = torch.optim.Adam([accel, turn_rate], lr=lr)
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, iterations)
@@ -152,15 +156,23 @@ def main(argv=None):
     parser.add_argument('--lr', type=float, default=3e-3, help='Adam step (m/s^2 and rad/s)')
     parser.add_argument('--json', default=os.path.join('output', 'open_loop_bound.json'))
     args = parser.parse_args(argv)
+    if args.iterations < 1 or not args.lr > 0.0:
+        parser.error('--iterations must be >= 1 and --lr > 0')
     torch.manual_seed(0)
     torch.set_num_threads(1)
-    limits = kinematics.VesselLimits.from_yaml(args.vessels)
+    try:
+        # Every file is read before the first run, so a bad one costs no compute.
+        limits = kinematics.VesselLimits.from_yaml(args.vessels)
+        formations = [load_formation(path) for path in args.formation]
+        models = load_models(args.models, limits)
+    except (OSError, ValueError) as error:
+        print(f'open_loop_bound: error: {error}', file=sys.stderr)
+        return 2
     started = time.time()
     runs = []
-    for path in args.formation:
-        formation = load_formation(path)
+    for formation in formations:
         for goal in args.goal:
-            result = bound(formation, goal, limits, args.models, args.iterations, args.lr)
+            result = bound(formation, goal, limits, models, args.iterations, args.lr)
             runs.append({'formation': formation.name, 'goal': list(goal), **result})
             for vid, actor in result['actors'].items():
                 best = result['open_loop'][vid]

@@ -4,6 +4,7 @@ import importlib.util
 import json
 import os
 
+import pytest
 from usv_formation import kinematics, metrics
 from usv_formation.formation import load_formation
 from usv_policy.rollout import DdpgController, run_formation
@@ -38,3 +39,18 @@ def test_bound_starts_from_the_evaluators_run_and_lowers_the_bar_score(tmp_path)
     assert bound < 0.7 * score
     assert run['open_loop_loss'] < run['actors_loss']
     assert report['inside']['open_loop'] >= report['inside']['actors']
+
+
+def test_bad_files_and_options_are_refused_before_any_run(tmp_path, capsys):
+    missing = str(tmp_path / 'no_such.yaml')
+    assert open_loop_bound.main(['--formation', missing, '--goal', '1,2',
+                                 '--json', str(tmp_path / 'out.json')]) == 2
+    assert 'no_such.yaml' in capsys.readouterr().err
+    assert open_loop_bound.main(['--formation', os.path.join(ROOT, 'params', 'formations',
+                                                             'case1.yaml'),
+                                 '--goal', '1,2', '--models', str(tmp_path),
+                                 '--json', str(tmp_path / 'out.json')]) == 2
+    assert str(tmp_path) in capsys.readouterr().err
+    assert not (tmp_path / 'out.json').exists()
+    with pytest.raises(SystemExit):
+        open_loop_bound.main(['--formation', missing, '--goal', '1,2', '--iterations', '0'])
