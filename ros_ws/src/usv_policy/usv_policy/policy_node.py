@@ -27,7 +27,6 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
 from usv_formation import classical
-from usv_formation import kinematics
 from usv_formation.formation import LEADER
 from usv_formation.formation import SIDE_OF_ROLE
 from usv_formation_msgs.msg import FormationAssignment
@@ -147,11 +146,7 @@ class PolicyNode(Node):
         self.params = params
         values = params.values
         self.vessel_id = values['vessel_id'] or self._id_from_namespace()
-        try:
-            self.limits = kinematics.VesselLimits.from_yaml(
-                graph.resolve_path(values['vessels']))
-        except (OSError, ValueError) as error:
-            raise graph.ParameterError(f"invalid parameter 'vessels': {error}") from None
+        self.limits = graph.load_vessel_limits(values['vessels'])
         try:
             self.controller = VesselController(
                 values['controller'], graph.resolve_path(values['models_dir']), self.limits)

@@ -31,6 +31,7 @@ from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
+from usv_formation import kinematics
 from usv_formation.formation import LEADER
 from usv_formation.formation import LEFT_ROLE
 from usv_formation.formation import RIGHT_ROLE
@@ -212,6 +213,18 @@ def resolve_path(path):
         if candidate.exists():
             return str(candidate)
     return os.path.abspath(path)
+
+
+def load_vessel_limits(path):
+    """Return the :class:`VesselLimits` of the file named by a node's ``vessels`` parameter.
+
+    ``path`` is looked up by :func:`resolve_path`. Raises :class:`ParameterError` naming the
+    parameter when the file is missing or invalid.
+    """
+    try:
+        return kinematics.VesselLimits.from_yaml(resolve_path(path))
+    except (OSError, ValueError) as error:
+        raise ParameterError(f"invalid parameter 'vessels': {error}") from None
 
 
 def descriptor(description, read_only=False, float_range=None, integer_range=None):

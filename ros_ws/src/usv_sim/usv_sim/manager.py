@@ -37,7 +37,6 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import String
-from usv_formation import kinematics
 from usv_formation import metrics
 from usv_formation.angles import wrap_angle
 from usv_formation.formation import FormationError
@@ -145,11 +144,7 @@ class ManagerNode(Node):
         graph.declare_executor(declare)
         params.check_all()
         self.params = params.values
-        try:
-            self.limits = kinematics.VesselLimits.from_yaml(
-                graph.resolve_path(self.params['vessels']))
-        except (OSError, ValueError) as error:
-            raise graph.ParameterError(f"invalid parameter 'vessels': {error}") from None
+        self.limits = graph.load_vessel_limits(self.params['vessels'])
         self._reported_slots = set()
 
         self.formation = None

@@ -113,11 +113,7 @@ class SimulatorNode(Node):
         params.check_all()
         self.params = params
         self.mode = params.values['mode']
-        try:
-            self.limits = kinematics.VesselLimits.from_yaml(
-                graph.resolve_path(params.values['vessels']))
-        except (OSError, ValueError) as error:
-            raise graph.ParameterError(f"invalid parameter 'vessels': {error}") from None
+        self.limits = graph.load_vessel_limits(params.values['vessels'])
         formation = None
         if self.formation_file:
             try:
