@@ -54,7 +54,7 @@ class OpenLoopRollout(chain_tuning.ChainRollout):
         self.sample = 0
         return super().run(state, distance, angle, goal, steps, goal_tolerance)
 
-    def actions(self, state, previous, distance, angle, goal):
+    def actions(self, state, previous, distance, angle, goal, leader_plan=None):
         """Return the leader actor's action and the followers' next free actions."""
         sample, self.sample = self.sample, self.sample + 1
         return self.with_leader(state, goal, self.accel[sample][None],

@@ -49,6 +49,13 @@ def test_non_finite_action_rejected(bad):
     assert np.array_equal(env.state, before)
 
 
+def test_the_batched_env_refuses_the_leader_plan_layout():
+    # Its leader explores with noise, so what it will send is not known in advance.
+    formation = load_formation(formation_file('case3'))
+    with pytest.raises(ValueError, match="'relative_plan' observes the leader plan"):
+        BatchFormationEnv(formation, LIMITS, 2, EpisodeConfig(follower_layout='relative_plan'))
+
+
 @pytest.mark.parametrize('layout', ['paper', 'relative', 'relative_rate'])
 def test_batched_equals_single_formation(layout):
     formation = load_formation(formation_file('case3'))

@@ -6,7 +6,7 @@ from _paths import formation_file
 from hypothesis import given, strategies as st
 import numpy as np
 import pytest
-from usv_formation import mdp
+from usv_formation import classical, kinematics, mdp
 from usv_formation.angles import wrap_angle
 from usv_formation.formation import load_formation
 from usv_formation.geometry import formation_angle, formation_distance, LEFT, RIGHT
@@ -108,6 +108,41 @@ def test_relative_rate_layout_adds_the_followed_turn_rate():
     assert observation[-1] == pytest.approx(math.radians(2.0) / 2.0)
     assert mdp.follower_observation(*args, 'relative_rate')[-1] == 0.0
     assert len(observation) == mdp.follower_layout('relative_rate').size == len(relative) + 1
+
+
+def test_relative_plan_layout_appends_the_leader_plan_and_needs_it():
+    pose = POSES[2]
+    args = (pose['follower'], pose['leader'], pose['side'], pose['d'], pose['theta'], 5.0,
+            'relative_plan', None, 1.0)
+    plan = np.linspace(-0.07, 0.07, mdp.PLAN_HORIZON)
+    observation = mdp.follower_observation(*args, plan)
+    assert len(observation) == mdp.follower_layout('relative_plan').size
+    assert observation[:7] == pytest.approx(mdp.follower_observation(*args[:6], 'relative'))
+    assert observation[7:].tolist() == plan.tolist()
+    with pytest.raises(ValueError, match='none was given'):
+        mdp.follower_observation(*args)
+    with pytest.raises(ValueError, match=f'{mdp.PLAN_HORIZON} leader plan entries'):
+        mdp.follower_observation(*args, plan[:-1])
+
+
+def test_the_leader_plan_is_the_commands_the_leader_then_sends():
+    limits = kinematics.VesselLimits()
+    bounds = kinematics.action_bounds([True], limits)
+    goal = np.array([50.0, 50.0])
+
+    def turn_rate_of(leader):
+        return float(classical.leader_action(leader, goal, limits))
+
+    leader = np.array([[250.0, 250.0, 5.0, math.pi / 2.0]])
+    sent, plans = [], []
+    for _ in range(40):
+        plans.append(mdp.leader_plan(turn_rate_of, leader[0], limits))
+        sent.append(turn_rate_of(leader[0]))
+        leader = kinematics.step(leader, np.zeros(1), np.array(sent[-1:]), bounds,
+                                 limits.sample_time)
+    assert max(map(abs, sent)) == pytest.approx(limits.leader_turn_rate_max)
+    for k in range(40 - mdp.PLAN_HORIZON):
+        assert plans[k].tolist() == sent[k:k + mdp.PLAN_HORIZON]
 
 
 def test_leader_reward_zero_at_goal():

@@ -109,6 +109,7 @@ class Watcher:
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.states = {}
+        self.commands = {}
         self.assignments = {}
         self.formation_status = []
         self.sim_status = None
@@ -143,6 +144,17 @@ class Watcher:
             lambda msg: self.assignments[vid].append((self.step, msg)),
             QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL))
+
+    def watch_commands(self, vid):
+        """Record /<vid>/cmd by step in ``self.commands[vid]`` (the first copy of each)."""
+        from rclpy.qos import QoSProfile
+        from rclpy.qos import ReliabilityPolicy
+        from usv_formation_msgs.msg import VesselCommand
+
+        record = self.commands.setdefault(vid, {})
+        self.node.create_subscription(
+            VesselCommand, f'/{vid}/cmd', lambda msg: record.setdefault(msg.step, msg),
+            QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
 
     def _on_sim_status(self, msg):
         self.sim_status = msg
@@ -230,7 +242,7 @@ def get_parameters(harness, node, target, names):
     return [parameter_value_to_python(value) for value in response.values]
 
 
-def evaluator_states(formation_spec, goal, controller, max_steps=300):
+def evaluator_states(formation_spec, goal, controller, max_steps=300, models=MODELS):
     """Return the offline evaluator's trajectory for the same formation, goal and models."""
     from usv_formation import classical
     from usv_formation.kinematics import VesselLimits
@@ -241,8 +253,8 @@ def evaluator_states(formation_spec, goal, controller, max_steps=300):
         from usv_policy.evaluate import model_follower_layout
         from usv_policy.rollout import DdpgController
 
-        law = DdpgController(formation_spec, limits, str(MODELS),
-                             model_follower_layout(str(MODELS)))
+        law = DdpgController(formation_spec, limits, str(models),
+                             model_follower_layout(str(models)))
     else:
         law = classical.ClassicalController(formation_spec, limits)
     return run_formation(formation_spec, goal, law, limits, max_steps)

@@ -53,12 +53,14 @@ def test_torch_observation_is_the_cores(layout):
     side = rng.choice([-1.0, 1.0], 200)
     distance = rng.uniform(20.0, 50.0, 200)
     angle = rng.uniform(2.0, 3.0, 200)
+    plan = rng.uniform(-0.07, 0.07, (200, mdp.PLAN_HORIZON))
     expected = mdp.follower_observation(own, followed, side, distance, angle,
                                         LIMITS.formation_speed, layout, previous,
-                                        LIMITS.sample_time)
+                                        LIMITS.sample_time, plan)
     got = chain_tuning.follower_observation(
         *(torch.as_tensor(a) for a in (own, followed, side, distance, angle)),
-        LIMITS.formation_speed, layout, torch.as_tensor(previous), LIMITS.sample_time)
+        LIMITS.formation_speed, layout, torch.as_tensor(previous), LIMITS.sample_time,
+        torch.as_tensor(plan))
     np.testing.assert_allclose(got.numpy(), expected, rtol=0, atol=1e-9)
 
 
@@ -70,12 +72,11 @@ def shipped_rollout(formation, dtype=torch.float64):
     return chain_tuning.ChainRollout(formation, LIMITS, leader, followers, layout, dtype)
 
 
-def test_rollout_is_the_evaluators_run():
-    formation = load_formation(os.path.join(ROOT, 'params', 'formations', 'case2.yaml'))
-    goal = (480.0, 300.0)
-    controller = DdpgController(formation, LIMITS, MODELS, 'relative')
+def roll_as_the_evaluator(rollout, formation, goal, models):
+    """Run ``rollout`` and the evaluator on one run; check the states agree; return both."""
+    controller = DdpgController(formation, LIMITS, models,
+                                chain_tuning.model_follower_layout(models))
     expected = run_formation(formation, goal, controller, LIMITS, 300)
-    rollout = shipped_rollout(formation)
     with torch.no_grad():
         states, active = rollout.run(
             torch.as_tensor(formation.initial_state())[None],
@@ -85,6 +86,15 @@ def test_rollout_is_the_evaluators_run():
     counted = int(active[:, 0].sum())
     assert counted == len(expected)
     np.testing.assert_allclose(states[:counted, 0].numpy(), expected, rtol=0, atol=1e-4)
+    return expected, states[:counted], active[:counted]
+
+
+def test_rollout_is_the_evaluators_run():
+    formation = load_formation(os.path.join(ROOT, 'params', 'formations', 'case2.yaml'))
+    goal = (480.0, 300.0)
+    rollout = shipped_rollout(formation)
+    expected, states, active = roll_as_the_evaluator(rollout, formation, goal, MODELS)
+    counted = len(expected)
     distance_error, angle_error = rollout.errors(
         states[:counted, 0], torch.as_tensor(formation.topology().distance[1:]),
         torch.as_tensor(formation.topology().angle[1:]))
@@ -99,6 +109,44 @@ def test_rollout_is_the_evaluators_run():
     loss = chain_tuning.chain_loss(distance_error[:, None], angle_error[:, None],
                                    active[:counted, :1], config, smooth=0.0)
     assert float(loss) == pytest.approx(score, rel=1e-5)
+
+
+def test_a_plan_layout_rollout_is_the_evaluators_run(tmp_path):
+    # Shipped actors widened to the leader plan, with random weights on the plan inputs so
+    # that the plan steers them: torch rollout and evaluator must see the same plan.
+    torch.manual_seed(0)
+    leader = load_actor(MODELS, 'leader', 'relative', LIMITS).module
+    followers = {}
+    for role in chain_tuning.FOLLOWER_ROLES:
+        source = load_actor(MODELS, role, 'relative', LIMITS)
+        widened = chain_tuning.trainable_actor(source, 'relative_plan', 10.0)
+        observation = torch.randn(5, 7)
+        with torch.no_grad():
+            plan = torch.randn(5, mdp.PLAN_HORIZON) * 0.05
+            np.testing.assert_array_equal(
+                widened(torch.cat([observation, plan], 1)).numpy(),
+                source.module(observation).numpy())
+            widened.net[0].weight[:, 7:] = torch.randn(widened.net[0].out_features,
+                                                       mdp.PLAN_HORIZON) * 0.2
+        followers[role] = widened
+    chain_tuning.export(followers, MODELS, str(tmp_path), {'test': True}, 'relative_plan')
+    meta = json.loads((tmp_path / 'left.json').read_text())
+    assert meta['observation_layout']['name'] == 'relative_plan'
+    assert meta['widened_inputs'] == list(mdp.follower_layout('relative_plan').fields[7:])
+    formation = load_formation(os.path.join(ROOT, 'params', 'formations', 'case3.yaml'))
+    goal = (50.0, 50.0)
+    rollout = chain_tuning.ChainRollout(formation, LIMITS, leader, followers, 'relative_plan',
+                                        torch.float64)
+    expected = roll_as_the_evaluator(rollout, formation, goal, str(tmp_path))[0]
+    unplanned = run_formation(formation, goal, DdpgController(formation, LIMITS, MODELS,
+                                                              'relative'), LIMITS, 300)
+    assert np.abs(expected[-1, 1:] - unplanned[-1, 1:]).max() > 1.0
+
+
+def test_a_layout_that_does_not_extend_the_source_is_refused():
+    source = load_actor(MODELS, 'left', 'relative', LIMITS)
+    with pytest.raises(ValueError, match="cannot be widened to 'paper'"):
+        chain_tuning.trainable_actor(source, 'paper')
 
 
 def test_gradient_steps_lower_the_loss_of_a_batch():
@@ -134,13 +182,14 @@ def tune(tmp_path, name, *overrides):
 
 
 def state_of(directory, role):
-    return load_actor(str(directory), role, 'relative', LIMITS).module.state_dict()
+    layout = chain_tuning.model_follower_layout(str(directory))
+    return load_actor(str(directory), role, layout, LIMITS).module.state_dict()
 
 
 def test_short_run_exports_tuned_followers_and_the_same_leader(tmp_path):
     assert tune(tmp_path, 'smoke') == 0
     out = tmp_path / 'smoke'
-    actors = load_actors(str(out), 'relative', LIMITS)
+    actors = load_actors(str(out), chain_tuning.model_follower_layout(MODELS), LIMITS)
     assert set(actors) == {'leader', 'left', 'right'}
     assert filecmp.cmp(out / 'leader.pt', os.path.join(MODELS, 'leader.pt'), shallow=False)
     for role in chain_tuning.FOLLOWER_ROLES:
@@ -157,6 +206,18 @@ def test_short_run_exports_tuned_followers_and_the_same_leader(tmp_path):
                                      str(tmp_path / 'figures'), window=2)
     assert [os.path.basename(p) for p in written] == ['stage4_chain.png']
     assert os.path.getsize(written[0]) > 0
+
+
+def test_a_run_widened_to_the_leader_plan_exports_plan_actors(tmp_path):
+    assert tune(tmp_path, 'plan', '--set', 'follower_layout=relative_plan') == 0
+    actors = load_actors(str(tmp_path / 'plan'), 'relative_plan', LIMITS)
+    for role in chain_tuning.FOLLOWER_ROLES:
+        scale = actors[role].module.state_dict()['obs_scale']
+        assert scale.tolist() == [5.0] * 7 + [10.0] * mdp.PLAN_HORIZON
+        assert actors[role].metadata['chain_tuning']['config']['follower_layout'] == (
+            'relative_plan')
+    with pytest.raises(ValueError, match='relative_plan'):
+        load_actors(str(tmp_path / 'plan'), 'relative', LIMITS)
 
 
 def test_resume_after_ctrl_c_continues_exactly(tmp_path, monkeypatch):
@@ -188,6 +249,8 @@ def test_resume_after_ctrl_c_continues_exactly(tmp_path, monkeypatch):
     ('init_from=/nonexistent/models', '/nonexistent/models'),
     ('angle_scale_deg=0', 'angle_scale_deg'),
     ('no_such_option=1', 'no_such_option'),
+    ('follower_layout=planned', 'follower_layout'),
+    ('follower_layout=paper', 'paper'),
 ])
 def test_bad_options_are_refused_by_name(tmp_path, capsys, override, named):
     assert tune(tmp_path, 'bad', '--set', override) == 2

@@ -7,6 +7,7 @@ import os
 import pytest
 from usv_formation import kinematics, metrics
 from usv_formation.formation import load_formation
+from usv_policy.evaluate import model_follower_layout
 from usv_policy.rollout import DdpgController, run_formation
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -25,7 +26,8 @@ def test_bound_starts_from_the_evaluators_run_and_lowers_the_bar_score(tmp_path)
     run, = report['runs']
     limits = kinematics.VesselLimits.from_yaml(os.path.join(ROOT, 'params', 'vessels.yaml'))
     formation = load_formation(formation_path)
-    controller = DdpgController(formation, limits, os.path.join(ROOT, 'models'), 'relative')
+    models = os.path.join(ROOT, 'models')
+    controller = DdpgController(formation, limits, models, model_follower_layout(models))
     states = run_formation(formation, (480.0, 300.0), controller, limits, 300)
     expected = metrics.summarize_run(formation, states, (480.0, 300.0), limits)
     assert run['steps'] == expected['steps']

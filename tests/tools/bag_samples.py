@@ -3,6 +3,7 @@
 import math
 from pathlib import Path
 
+import numpy as np
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer
 
@@ -92,7 +93,8 @@ def write_run_bag(path, formation, goal, states, storage='mcap', command_filter=
                     continue
                 command = classes['cmd'](header=hdr(step), id=vessel.id, step=step,
                                          acceleration=0.0, turn_rate=math.radians(1.0),
-                                         safe_fallback=kind == 'fallback')
+                                         safe_fallback=kind == 'fallback',
+                                         leader_plan=np.zeros(0))
                 raw = store.serialize_cdr(command, types['cmd'])
                 if kind == 'late':
                     late.append((conns[vessel.id][1], raw))

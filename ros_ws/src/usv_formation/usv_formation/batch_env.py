@@ -98,6 +98,11 @@ class BatchFormationEnv:
         self.num_envs = num_envs
         self.episode = episode
         self.layout = mdp.follower_layout(episode.follower_layout)
+        if self.layout.plan_horizon:
+            # DDPG's leader explores with noise, so its coming commands are not its plan.
+            raise ValueError(f'follower layout {self.layout.name!r} observes the leader plan, '
+                             'which this env does not compute; chain tuning widens a trained '
+                             'actor set to it (usv_policy.chain_tuning, follower_layout)')
         self.topology = formation.topology()
         self.bounds = kinematics.action_bounds(self.topology.is_leader, limits)
         self._followers = self.topology.follower_index

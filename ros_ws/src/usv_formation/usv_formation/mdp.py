@@ -9,9 +9,13 @@ headings, which jump by 2 pi when a vessel heads west; the layout ``'relative'``
 better-conditioned alternative, and ``'relative_rate'`` adds the followed vessel's turn rate
 over the last sample. A memoryless policy cannot infer that rate from one observation, yet a
 slot ``d`` metres behind a vessel turning at ``w`` moves sideways at about ``d * w`` (3 m/s at
-30 m and 6 deg/s), which is what a follower of a manoeuvring follower has to anticipate. A
-model's metadata records the layout it was trained on and the policy refuses a model whose
-layout does not match the observation it would be fed.
+30 m and 6 deg/s), which is what a follower of a manoeuvring follower has to anticipate.
+``'relative_plan'`` adds instead the leader's next :data:`PLAN_HORIZON` turn commands
+(:func:`leader_plan`): a follower two ranks down sees a leader turn only once the vessel it
+follows has reacted to it, and the leader's law depends on its own state and goal only, so
+its coming commands are known exactly. A model's metadata records the layout it was trained
+on and the policy refuses a model whose layout does not match the observation it would be
+fed.
 """
 
 from dataclasses import dataclass
@@ -20,7 +24,10 @@ import numpy as np
 
 from usv_formation.angles import wrap_angle
 from usv_formation.geometry import formation_angle, formation_distance, slot_position
-from usv_formation.kinematics import HEADING, SPEED, X, Y
+from usv_formation.kinematics import action_bounds, HEADING, SPEED, step, X, Y
+
+# Samples of the leader's coming turn commands that layout 'relative_plan' observes.
+PLAN_HORIZON = 10
 
 
 @dataclass(frozen=True)
@@ -41,9 +48,15 @@ class ObservationLayout:
         """Whether the followed vessel's state one sample earlier enters the observation."""
         return 'followed_turn_rate_rad_s' in self.fields
 
+    @property
+    def plan_horizon(self):
+        """How many of the leader's coming turn commands enter the observation (0: none)."""
+        return sum(name.startswith('leader_plan_') for name in self.fields)
+
     def as_dict(self):
         """Plain-data form for model metadata."""
-        return {'name': self.name, 'version': self.version, 'fields': list(self.fields)}
+        return {'name': self.name, 'version': self.version, 'fields': list(self.fields),
+                'size': self.size}
 
 
 LEADER_LAYOUT = ObservationLayout('leader', 1, ('goal_bearing_error_rad',))
@@ -71,6 +84,10 @@ FOLLOWER_LAYOUTS['relative_rate'] = ObservationLayout(
     'relative_rate', 1, FOLLOWER_LAYOUTS['relative'].fields + (
         'followed_turn_rate_rad_s',     # wrap(phi_m(k) - phi_m(k - 1)) / T; 0 without k - 1
     ))
+FOLLOWER_LAYOUTS['relative_plan'] = ObservationLayout(
+    'relative_plan', 1, FOLLOWER_LAYOUTS['relative'].fields + tuple(
+        # The leader's turn command of sample k + i (rad/s), i = 0 .. PLAN_HORIZON - 1.
+        f'leader_plan_turn_rate_{i}_rad_s' for i in range(PLAN_HORIZON)))
 
 
 def follower_layout(name):
@@ -125,13 +142,25 @@ def follower_errors(state_n, state_m, side, distance_req, angle_req):
 
 
 def follower_observation(state_n, state_m, side, distance_req, angle_req, formation_speed,
-                         layout='paper', state_m_previous=None, sample_time=1.0):
+                         layout='paper', state_m_previous=None, sample_time=1.0,
+                         leader_plan=None):
     """Eq. (17) (layout ``'paper'``) or a named variant, shape ``(..., layout size)``.
 
     ``state_m_previous`` is the followed vessel's state one sample (``sample_time`` s)
     earlier, used by ``'relative_rate'`` only; ``None`` (no earlier sample) reads as no turn.
+    ``leader_plan`` ``(..., PLAN_HORIZON)`` is the leader's turn commands from this sample
+    on (:func:`leader_plan`), used by ``'relative_plan'`` only, which refuses to go without.
     """
     layout = follower_layout(layout)
+    if layout.plan_horizon:
+        if leader_plan is None:
+            raise ValueError(f'follower layout {layout.name!r} observes the leader plan, and '
+                             'none was given')
+        leader_plan = np.asarray(leader_plan, dtype=float)
+        if leader_plan.shape[-1:] != (layout.plan_horizon,):
+            raise ValueError(f'follower layout {layout.name!r} observes '
+                             f'{layout.plan_horizon} leader plan entries, got an array of '
+                             f'shape {leader_plan.shape}')
     _, _, distance_error, angle_error = follower_errors(
         state_n, state_m, side, distance_req, angle_req)
     columns = [
@@ -164,6 +193,8 @@ def follower_observation(state_n, state_m, side, distance_req, angle_req, format
         else:
             columns.append(wrap_angle(state_m[..., HEADING] - state_m_previous[..., HEADING])
                            / sample_time)
+    if layout.plan_horizon:
+        columns += list(np.moveaxis(leader_plan, -1, 0))
     shapes = {np.shape(column) for column in columns}
     if len(shapes) > 1:
         # Broadcasting costs more than the whole observation of one vessel (a policy node's
@@ -171,6 +202,28 @@ def follower_observation(state_n, state_m, side, distance_req, angle_req, format
         shape = np.broadcast_shapes(*shapes)
         columns = [np.broadcast_to(column, shape) for column in columns]
     return np.stack(columns, axis=-1)
+
+
+def leader_plan(turn_rate_of, leader_state, limits, horizon=PLAN_HORIZON):
+    """Return the leader's turn commands for this sample and the ``horizon - 1`` after it.
+
+    ``turn_rate_of(state) -> rad/s`` is the leader's law (its actor or the classical one,
+    with the goal bound in). The leader's command depends on its own state and goal only
+    and eq. (1) is deterministic, so rolling the law forward gives exactly the commands it
+    will send while its goal stays the same, whatever its followers do. The roll goes on
+    past the goal, as the leader's law would.
+
+    Returns:
+        ``(horizon,)`` turn rates (rad/s), each within the leader's bound.
+    """
+    bounds = action_bounds([True], limits)
+    state = np.asarray(leader_state, dtype=float)[None]
+    plan = np.empty(horizon)
+    for i in range(horizon):
+        plan[i] = np.clip(turn_rate_of(state[0]), -limits.leader_turn_rate_max,
+                          limits.leader_turn_rate_max)
+        state = step(state, np.zeros(1), plan[i:i + 1], bounds, limits.sample_time)
+    return plan
 
 
 def follower_reward(distance_error, angle_error, distance_req, weight_distance=1.0,

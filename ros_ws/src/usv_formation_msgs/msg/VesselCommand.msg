@@ -19,3 +19,9 @@ float64 turn_rate
 # True when the node could not compute a policy command and sent the safe one instead:
 # hold heading (turn_rate 0) and keep the formation speed.
 bool safe_fallback
+
+# The formation leader's turn-rate commands [rad/s] for steps step, step + 1, ...: the leader
+# sends its own (its law rolled forward); a follower whose model observes the plan forwards
+# the one the vessel it follows sent for this step. Empty: no plan (other followers, or the
+# safe command).
+float64[] leader_plan

@@ -137,7 +137,7 @@ def validate_metadata(path, metadata, role, layout, bounds):
     if metadata.get('role') != role:
         raise _mismatch(path, 'role', metadata.get('role'), role)
     found = metadata.get('observation_layout') or {}
-    wanted = layout.as_dict() | {'size': layout.size}
+    wanted = layout.as_dict()
     for key in ('name', 'version', 'size', 'fields'):
         if found.get(key) != wanted[key]:
             raise _mismatch(path, f'observation_layout.{key}', found.get(key), wanted[key])

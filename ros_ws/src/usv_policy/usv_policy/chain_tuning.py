@@ -56,6 +56,10 @@ class ChainTuningConfig:
     Source and output:
         init_from: directory of the exported actor set to start from.
         export_dir: directory the tuned set is written to.
+        follower_layout: the tuned followers' observation layout; ``''`` keeps the source's.
+            A layout whose fields extend the source's (``'relative'`` ->
+            ``'relative_plan'``) widens the actors' first layer with zero weights
+            (:func:`trainable_actor`), the added inputs scaled by ``added_input_scale``.
 
     Episodes (the names and meanings of :class:`usv_policy.train.TrainConfig`'s fields):
         formation, vessels: the formation rolled out and the vessel limits.
@@ -93,6 +97,8 @@ class ChainTuningConfig:
     seed: int = 3
     init_from: str = 'output/stage3'
     export_dir: str = 'models'
+    follower_layout: str = ''
+    added_input_scale: float = 10.0
     formation: str = 'params/formations/training_deep.yaml'
     vessels: str = 'params/vessels.yaml'
     num_envs: int = 32
@@ -146,6 +152,10 @@ class ChainTuningConfig:
             ('separation_m', self.separation_m >= 0.0, '>= 0'),
             ('separation_weight', self.separation_weight >= 0.0, '>= 0'),
             ('objective', self.objective in ('samples', 'bar'), "'samples' or 'bar'"),
+            ('follower_layout', not self.follower_layout
+             or self.follower_layout in mdp.FOLLOWER_LAYOUTS,
+             f"'' or one of {sorted(mdp.FOLLOWER_LAYOUTS)}"),
+            ('added_input_scale', self.added_input_scale > 0.0, '> 0'),
         )
         for name, ok, wanted in checks:
             if not ok:
@@ -179,11 +189,12 @@ def follower_errors(state_n, state_m, side, distance_req, angle_req):
 
 
 def follower_observation(state_n, state_m, side, distance_req, angle_req, formation_speed,
-                         layout, state_m_previous, sample_time):
+                         layout, state_m_previous, sample_time, leader_plan=None):
     """:func:`usv_formation.mdp.follower_observation` in torch, for every layout.
 
     ``state_m_previous`` is the followed vessels' state one sample earlier (the start state
-    itself at the first sample, which reads as no turn, as the batched env does).
+    itself at the first sample, which reads as no turn, as the batched env does);
+    ``leader_plan`` ``(..., PLAN_HORIZON)`` broadcasts against the followers.
     """
     layout = mdp.follower_layout(layout)
     distance_error, angle_error = follower_errors(state_n, state_m, side, distance_req,
@@ -208,14 +219,39 @@ def follower_observation(state_n, state_m, side, distance_req, angle_req, format
     if layout.uses_previous:
         columns.append(wrap_angle(heading_m - state_m_previous[..., kinematics.HEADING])
                        / sample_time)
-    return torch.stack(columns, dim=-1)
+    observation = torch.stack(columns, dim=-1)
+    if not layout.plan_horizon:
+        return observation
+    plan = leader_plan.to(observation.dtype)
+    return torch.cat([observation, plan.expand(*observation.shape[:-1], plan.shape[-1])], -1)
 
 
-def trainable_actor(actor):
-    """Return an eager, trainable :class:`ExportedActor` equal to a loaded actor's module."""
+def trainable_actor(actor, layout=None, added_input_scale=1.0):
+    """Return an eager, trainable :class:`ExportedActor` equal to a loaded actor's module.
+
+    With ``layout`` (a name) whose fields extend the actor's, the first layer is widened by
+    zero weights for the added inputs, scaled by ``added_input_scale``: the module computes
+    what the source did until training moves those weights.
+
+    Raises:
+        ValueError: ``layout`` does not start with the actor's fields.
+    """
     feedforward = actor.metadata.get('turn_rate_feedforward')
+    state = actor.module.state_dict()
+    if layout is not None and layout != actor.layout.name:
+        fields = mdp.follower_layout(layout).fields
+        old = actor.layout.size
+        if fields[:old] != actor.layout.fields or len(fields) == old:
+            raise ValueError(f'{actor.path}: layout {actor.layout.name!r} cannot be widened '
+                             f'to {layout!r}, whose fields do not extend its own')
+        weight = state['net.0.weight']
+        state = dict(state)
+        state['net.0.weight'] = torch.cat(
+            [weight, weight.new_zeros(weight.shape[0], len(fields) - old)], dim=1)
+        state['obs_scale'] = torch.cat([state['obs_scale'], state['obs_scale'].new_full(
+            (len(fields) - old,), added_input_scale)])
     module = ExportedActor.from_state_dict(
-        actor.module.state_dict(), actor.layout.fields.index(feedforward) if feedforward else -1)
+        state, actor.layout.fields.index(feedforward) if feedforward else -1)
     module.train()
     return module
 
@@ -238,6 +274,7 @@ class ChainRollout:
         self.leader = leader
         self.followers = followers
         self.layout = layout
+        self.plan_horizon = mdp.follower_layout(layout).plan_horizon
         self.dtype = dtype
         self.follower_index = torch.as_tensor(topology.follower_index)
         self.followed = torch.as_tensor(topology.followed[topology.follower_index])
@@ -250,28 +287,50 @@ class ChainRollout:
                                   dtype=dtype)
             for name in ('accel_max', 'turn_rate_max', 'speed_min', 'speed_max')})
 
-    def actions(self, state, previous, distance, angle, goal):
-        """``(accel, turn_rate)``, each ``(K, N)``, of every vessel at this sample."""
+    def actions(self, state, previous, distance, angle, goal, leader_plan=None):
+        """``(accel, turn_rate)``, each ``(K, N)``, of every vessel at this sample.
+
+        ``leader_plan`` ``(K, PLAN_HORIZON)``: the leader's commands from this sample on.
+        """
         own = state[:, self.follower_index]
         followed = state[:, self.followed]
         observation = follower_observation(
             own, followed, self.side, distance, angle, self.limits.formation_speed,
-            self.layout, previous[:, self.followed], self.limits.sample_time)
+            self.layout, previous[:, self.followed], self.limits.sample_time,
+            None if leader_plan is None else leader_plan[:, None])
         action = torch.where(self.is_left, self.followers['left'](observation.float()),
                              self.followers['right'](observation.float())).to(self.dtype)
         return self.with_leader(state, goal, action[..., 0], action[..., 1])
 
     def with_leader(self, state, goal, follower_accel, follower_turn_rate):
         """Prepend the (untrained) leader's action to the followers' ``(K, F)`` actions."""
-        leader = state[:, 0]
+        leader_turn = self.leader_turn(state[:, 0], goal)
+        accel = torch.cat([torch.zeros_like(leader_turn), follower_accel], 1)
+        return accel, torch.cat([leader_turn, follower_turn_rate], 1)
+
+    def leader_turn(self, leader, goal):
+        """Return the leader actor's turn rate ``(K, 1)`` at its states ``(K, 4)``."""
         bearing = torch.atan2(goal[:, 1] - leader[:, kinematics.Y],
                               goal[:, 0] - leader[:, kinematics.X])
         with torch.no_grad():
-            leader_turn = self.leader(
-                wrap_angle(bearing - leader[:, kinematics.HEADING])[:, None].float())
-        accel = torch.cat([torch.zeros_like(leader_turn).to(self.dtype), follower_accel], 1)
-        turn_rate = torch.cat([leader_turn.to(self.dtype), follower_turn_rate], 1)
-        return accel, turn_rate
+            return self.leader(
+                wrap_angle(bearing - leader[:, kinematics.HEADING])[:, None].float()
+            ).to(self.dtype)
+
+    def leader_plans(self, leader, goal, samples):
+        """Return the leader's turn commands at its next ``samples`` samples, ``(K, samples)``.
+
+        The leader ignores its followers, so its path is rolled out alone, as
+        :func:`usv_formation.mdp.leader_plan` does at every sample.
+        """
+        bounds = types.SimpleNamespace(**{name: value[:1]
+                                          for name, value in vars(self.bounds).items()})
+        state, turns = leader[:, None], []
+        for _ in range(samples):
+            turn = self.leader_turn(state[:, 0], goal)
+            turns.append(turn[:, 0])
+            state = step(state, torch.zeros_like(turn), turn, bounds, self.limits.sample_time)
+        return torch.stack(turns, 1)
 
     def run(self, state, distance, angle, goal, steps, goal_tolerance):
         """Roll out ``steps`` samples; return the states ``(S + 1, K, N, 4)`` and ``active``.
@@ -282,8 +341,11 @@ class ChainRollout:
         """
         states, active = [state], [torch.ones(state.shape[0], dtype=self.dtype)]
         previous = state
-        for _ in range(steps):
-            accel, turn_rate = self.actions(state, previous, distance, angle, goal)
+        plans = (self.leader_plans(state[:, 0], goal, steps + self.plan_horizon)
+                 if self.plan_horizon else None)
+        for sample in range(steps):
+            plan = None if plans is None else plans[:, sample:sample + self.plan_horizon]
+            accel, turn_rate = self.actions(state, previous, distance, angle, goal, plan)
             previous, state = state, step(state, accel, turn_rate, self.bounds,
                                           self.limits.sample_time)
             arrived = torch.hypot(goal[:, 0] - previous[:, 0, kinematics.X],
@@ -347,8 +409,8 @@ def separation_penalty(states, active, config):
 def episode_options(config, layout):
     """Return the options :class:`usv_policy.train.TrainingFormation` reads."""
     # The env computes rewards this stage does not use; eq. (24)'s weight is the paper's.
-    return types.SimpleNamespace(**dataclasses.asdict(config), follower_layout=layout,
-                                 angle_weight=1.0)
+    return types.SimpleNamespace(**dict(dataclasses.asdict(config), follower_layout=layout,
+                                        angle_weight=1.0))
 
 
 def draw_episodes(envs):
@@ -361,8 +423,8 @@ def draw_episodes(envs):
             torch.as_tensor(env.goal, dtype=torch.float32))
 
 
-def export(followers, source, out_dir, record):
-    """Write the tuned follower actors and the source's leader to ``out_dir``."""
+def export(followers, source, out_dir, record, layout):
+    """Write the tuned follower actors (``layout``) and the source's leader to ``out_dir``."""
     os.makedirs(out_dir, exist_ok=True)
     if os.path.abspath(source) != os.path.abspath(out_dir):
         for suffix in ('.pt', '.json'):
@@ -378,6 +440,10 @@ def export(followers, source, out_dir, record):
             meta = json.load(stream)
         # The source's figures describe the untuned actors; `evaluate --record` adds new ones.
         meta.pop('evaluation', None)
+        if meta['observation_layout']['name'] != layout:
+            meta['widened_inputs'] = list(mdp.follower_layout(layout).fields[
+                len(meta['observation_layout']['fields']):])
+            meta['observation_layout'] = mdp.follower_layout(layout).as_dict()
         meta['git_commit'] = git_commit()
         meta['torch_version'] = torch.__version__
         meta['chain_tuning'] = record
@@ -428,9 +494,11 @@ def run(argv=None):
 
     # The source actors, loaded and validated by the policy nodes' loader.
     limits = kinematics.VesselLimits.from_yaml(config.vessels)
-    layout = model_follower_layout(config.init_from)
-    leader = load_actor(config.init_from, 'leader', layout, limits).module
-    followers = {role: trainable_actor(load_actor(config.init_from, role, layout, limits))
+    source_layout = model_follower_layout(config.init_from)
+    layout = config.follower_layout or source_layout
+    leader = load_actor(config.init_from, 'leader', source_layout, limits).module
+    followers = {role: trainable_actor(load_actor(config.init_from, role, source_layout, limits),
+                                       layout, config.added_input_scale)
                  for role in FOLLOWER_ROLES}
     parameters = [p for role in FOLLOWER_ROLES for p in followers[role].parameters()]
     optimizer = torch.optim.Adam(parameters, lr=config.lr)
@@ -438,7 +506,8 @@ def run(argv=None):
 
     # Episodes: the trainer's env (goals, slots and start offsets) with this stage's options.
     formation = formation_lib.load_formation(config.formation)
-    envs = TrainingFormation(episode_options(config, layout), formation, limits, rng)
+    # The env's own observations go unused, so it keeps the source's layout, which it knows.
+    envs = TrainingFormation(episode_options(config, source_layout), formation, limits, rng)
     rollout = ChainRollout(formation, limits, leader, followers, layout)
 
     start, elapsed_before, history = 0, 0.0, []
@@ -502,7 +571,7 @@ def run(argv=None):
               'wall_time_s': round(elapsed, 1),
               'final_loss': float(np.mean([h[0] for h in history[-20:]])),
               'source': config.init_from}
-    export(followers, config.init_from, config.export_dir, record)
+    export(followers, config.init_from, config.export_dir, record, layout)
     print(f'done in {elapsed:.0f} s; exported {config.export_dir}', flush=True)
     return config.export_dir
 

@@ -13,11 +13,19 @@ roster, the node takes that slot; otherwise it asks ``/formation/join`` (``follo
 ``distance``, ``angle_deg``, ``spawn``; an empty id lets the manager pick one) and exits with
 code 1 and the manager's reason when refused.
 
-Degraded inputs: when the followed state of step ``k`` has not come ``pair_timeout`` wall
-seconds after the own state, the newest followed state is used if it is at most
-``stale_after`` samples old; otherwise, or when a state is not finite, the node sends the safe
-command (turn rate 0, acceleration towards the formation speed, ``safe_fallback`` set) and
-logs once until the inputs recover.
+Leader plan: every leader command carries the leader's next ``mdp.PLAN_HORIZON`` turn
+commands (``leader_plan``, its law rolled forward with eq. (1)). A follower whose models
+observe that plan (layout ``'relative_plan'``) also subscribes to the command topic of the
+vessel it follows, waits for that vessel's command of step ``k`` as for its state, and
+forwards the plan in its own command, so that each node still hears only itself and the
+vessel it follows. Until the first plan comes (the followed vessel's node may start later),
+it waits without falling back, as a vessel that has not joined yet.
+
+Degraded inputs: when the followed state of step ``k`` (or the plan) has not come
+``pair_timeout`` wall seconds after the own state, the newest one is used if it is at most
+``stale_after`` samples old (a plan shifted by its age, its last entry held); otherwise, or
+when a state is not finite, the node sends the safe command (turn rate 0, acceleration
+towards the formation speed, ``safe_fallback`` set) and logs once until the inputs recover.
 """
 
 import math
@@ -26,7 +34,7 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
-from usv_formation import classical
+from usv_formation import classical, mdp
 from usv_formation.formation import LEADER
 from usv_formation.formation import SIDE_OF_ROLE
 from usv_formation_msgs.msg import FormationAssignment
@@ -56,10 +64,12 @@ class VesselController:
         self.models_dir = models_dir
         self.limits = limits
         self.follower_layout = None
+        self.uses_plan = False
         if kind == 'ddpg':
             from usv_policy.evaluate import model_follower_layout
 
             self.follower_layout = model_follower_layout(models_dir)
+            self.uses_plan = mdp.follower_layout(self.follower_layout).plan_horizon > 0
 
     def prepare(self, role):
         """Load (once per process) the actor of ``role``; raises on a missing/bad model."""
@@ -74,19 +84,31 @@ class VesselController:
                                       self.limits)
         return _ACTORS[key]
 
-    def command(self, role, own, followed=None, followed_previous=None, goal=None, slot=None):
+    def command(self, role, own, followed=None, followed_previous=None, goal=None, slot=None,
+                leader_plan=None):
         """``(accel, turn_rate)`` of a vessel of ``role`` at this sample."""
         if self.kind == 'ddpg':
             from usv_policy.rollout import vessel_command
 
             return vessel_command(self.prepare(role), role, own, followed, goal, slot,
-                                  self.limits, self.follower_layout, followed_previous)
+                                  self.limits, self.follower_layout, followed_previous,
+                                  leader_plan)
         if role == LEADER:
             return 0.0, float(classical.leader_action(own, np.asarray(goal), self.limits))
         accel, turn_rate = classical.follower_action(
             own, followed, followed_previous, SIDE_OF_ROLE[role], slot[0], slot[1],
             self.limits)
         return float(accel), float(turn_rate)
+
+    def leader_plan(self, own, goal):
+        """Return the leader's turn commands from this sample on (``mdp.leader_plan``)."""
+        if self.kind == 'ddpg':
+            from usv_policy.rollout import leader_plan
+
+            return leader_plan(self.prepare(LEADER), own, goal, self.limits)
+        goal = np.asarray(goal)
+        return mdp.leader_plan(lambda state: classical.leader_action(state, goal, self.limits),
+                               own, self.limits)
 
     def safe_command(self, role, own):
         """Hold heading; accelerate towards the formation speed within the limits."""
@@ -160,6 +182,7 @@ class PolicyNode(Node):
         self.answered = -1
         self.own = {}
         self.followed = {}
+        self.plans = {}
         self.follow_id = None
         self.commands_sent = 0
         self._degraded = None
@@ -167,6 +190,8 @@ class PolicyNode(Node):
         self._cmd_pub = None
         self._last_command = None
         self._unsubscribe_followed = None
+        self._plan_sub = None
+        self._plan_seen = False
         self._assignment_sub = None
         self._join_requested = False
         self._waiting_for = None
@@ -290,11 +315,22 @@ class PolicyNode(Node):
             if self._unsubscribe_followed is not None:
                 self._unsubscribe_followed()
                 self._unsubscribe_followed = None
+            if self._plan_sub is not None:
+                self.destroy_subscription(self._plan_sub)
+                self._plan_sub = None
             self.followed = {}
+            self.plans = {}
+            self._plan_seen = False
             self.follow_id = follow
             if follow:
                 self._unsubscribe_followed = self._states.subscribe(
                     follow, self._on_followed_state)
+                if self.controller.uses_plan:
+                    # Transient local, as its commands are published: a plan sent before
+                    # this reader matched still comes.
+                    self._plan_sub = self.create_subscription(
+                        VesselCommand, graph.command_topic(follow), self._on_followed_command,
+                        graph.COMMAND_PUBLISHER_QOS)
         self.assignment = msg
         pending = [step for step in self.own if step > self.answered]
         if pending:
@@ -320,6 +356,45 @@ class PolicyNode(Node):
         if msg.step in self.own and msg.step > self.answered:
             self._answer(msg.step)
 
+    def _on_followed_command(self, msg):
+        if msg.id != self.follow_id:
+            return
+        self.plans[msg.step] = np.array(msg.leader_plan, dtype=float)
+        self._plan_seen = True
+        if msg.step in self.own and msg.step > self.answered:
+            self._answer(msg.step)
+
+    def _wait_for(self, step):
+        # Republished states must not restart the wait, or it would never end.
+        if self._waiting_for != step:
+            self._waiting_for = step
+            self._pair_timer.reset()
+
+    def _leader_plan(self, step, timed_out):
+        """``(plan, reason)`` for step ``step``; ``(None, None)``: wait for it."""
+        plan = self.plans.get(step)
+        age = 0
+        if plan is None:
+            if not timed_out:
+                return None, None
+            if not self._plan_seen:
+                self.get_logger().info(
+                    f'{self.vessel_id} step {step}: waiting for the first leader plan from '
+                    f'{self.follow_id} ({graph.command_topic(self.follow_id)})', once=True)
+                return None, None
+            newest = max((s for s in self.plans if s < step), default=None)
+            if newest is None or step - newest > self.params.values['stale_after']:
+                return None, (f'leader plan from {self.follow_id} is stale (newest: '
+                              f'{"none" if newest is None else f"step {newest}"})')
+            plan, age = self.plans[newest], step - newest
+        horizon = mdp.follower_layout(self.controller.follower_layout).plan_horizon
+        if len(plan) != horizon:
+            return None, (f'{self.follow_id} sends a leader plan of {len(plan)} entries, the '
+                          f'model observes {horizon} (does its node run a plan model?)')
+        if not np.isfinite(plan).all():
+            return None, f'leader plan from {self.follow_id} is not finite'
+        return np.concatenate([plan[age:], np.full(age, plan[-1])]), None
+
     def _on_pair_timeout(self):
         self._pair_timer.cancel()
         pending = [step for step in self.own if step > self.answered]
@@ -333,7 +408,7 @@ class PolicyNode(Node):
         own, stamp = self.own[step]
         role = graph.ROLE_NAMES[assignment.role]
         reason = None
-        followed = previous = goal = slot = None
+        followed = previous = goal = slot = plan = None
         if not np.isfinite(own).all():
             reason = 'own state is not finite'
         elif self._controller_error:
@@ -347,10 +422,7 @@ class PolicyNode(Node):
         else:
             followed = self.followed.get(step)
             if followed is None and not timed_out:
-                # Republished states must not restart the wait, or it would never end.
-                if self._waiting_for != step:
-                    self._waiting_for = step
-                    self._pair_timer.reset()
+                self._wait_for(step)
                 return
             if followed is None:
                 older = [s for s in self.followed if s < step]
@@ -366,15 +438,23 @@ class PolicyNode(Node):
             if followed is not None and not np.isfinite(followed).all():
                 reason = f'state of {self.follow_id} is not finite'
             slot = (assignment.distance, assignment.angle)
+            if reason is None and self.controller.uses_plan:
+                plan, reason = self._leader_plan(step, timed_out)
+                if plan is None and reason is None:
+                    self._wait_for(step)
+                    return
         if reason is None:
             try:
                 accel, turn_rate = self.controller.command(role, own, followed, previous, goal,
-                                                           slot)
+                                                           slot, plan)
+                if role == LEADER:
+                    plan = self.controller.leader_plan(own, goal)
             except (ValueError, RuntimeError) as error:
                 reason = f'controller failed: {error}'
         if reason is None and not (math.isfinite(accel) and math.isfinite(turn_rate)):
             reason = 'controller gave a non-finite action'
         if reason is not None:
+            plan = None
             accel, turn_rate = self.controller.safe_command(role, own)
             if self._degraded is None:
                 self.get_logger().warning(
@@ -383,11 +463,12 @@ class PolicyNode(Node):
         elif self._degraded is not None:
             self.get_logger().info(f'{self.vessel_id} step {step}: inputs recovered')
         self._degraded = reason
-        self._publish(step, stamp, accel, turn_rate, reason is not None)
+        self._publish(step, stamp, accel, turn_rate, reason is not None, plan)
 
-    def _publish(self, step, stamp, accel, turn_rate, safe):
+    def _publish(self, step, stamp, accel, turn_rate, safe, plan):
         msg = VesselCommand(id=self.vessel_id, step=step, acceleration=float(accel),
-                            turn_rate=float(turn_rate), safe_fallback=safe)
+                            turn_rate=float(turn_rate), safe_fallback=safe,
+                            leader_plan=[] if plan is None else [float(v) for v in plan])
         msg.header.stamp = stamp
         msg.header.frame_id = 'map'
         self._cmd_pub.publish(msg)
@@ -396,7 +477,7 @@ class PolicyNode(Node):
         self.answered = step
         self._waiting_for = None
         self._pair_timer.cancel()
-        for store in (self.own, self.followed):
+        for store in (self.own, self.followed, self.plans):
             for old in [s for s in store if s < step - 1]:
                 del store[old]
 

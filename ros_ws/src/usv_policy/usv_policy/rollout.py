@@ -19,7 +19,8 @@ from usv_policy.actor import load_actors
 
 
 def vessel_command(actor, role, own_state, followed_state=None, goal=None, slot=None,
-                   limits=None, follower_layout='paper', followed_previous=None):
+                   limits=None, follower_layout='paper', followed_previous=None,
+                   leader_plan=None):
     """One vessel's ``(accel, turn_rate)`` for this sample.
 
     Args:
@@ -33,6 +34,8 @@ def vessel_command(actor, role, own_state, followed_state=None, goal=None, slot=
         follower_layout: the follower observation layout the actor was trained on.
         followed_previous: ``(4,)`` of the followed vessel one sample earlier, or ``None``
             (layout ``'relative_rate'``).
+        leader_plan: ``(PLAN_HORIZON,)`` the leader's turn commands from this sample on
+            (:func:`usv_formation.mdp.leader_plan`; layout ``'relative_plan'``).
 
     Returns:
         ``(accel, turn_rate)`` as floats; the leader's acceleration is 0.
@@ -45,7 +48,7 @@ def vessel_command(actor, role, own_state, followed_state=None, goal=None, slot=
         np.asarray(own_state), np.asarray(followed_state), SIDE_OF_ROLE[role], distance,
         angle, limits.formation_speed, follower_layout,
         None if followed_previous is None else np.asarray(followed_previous),
-        limits.sample_time)
+        limits.sample_time, leader_plan)
     accel, turn_rate = actor(observation)
     return float(accel), float(turn_rate)
 
@@ -68,10 +71,15 @@ class DdpgController:
         """``(accel, turn_rate)``, each ``(N,)``, from the states ``(N, 4)`` of this sample.
 
         ``previous`` (the states one sample earlier, ``None`` at the start) feeds the
-        followed vessel's turn rate to layouts that observe it.
+        followed vessel's turn rate to layouts that observe it; layouts that observe the
+        leader plan get it from the leader's actor rolled forward, as the leader node
+        publishes it.
         """
         count = len(self.formation.vessels)
         accel, turn_rate = np.zeros(count), np.zeros(count)
+        plan = None
+        if mdp.follower_layout(self.follower_layout).plan_horizon:
+            plan = leader_plan(self.actors[LEADER], state[0], goal, self.limits)
         for i, vessel in enumerate(self.formation.vessels):
             m = self._followed[i]
             followed = None if m is None else state[m]
@@ -79,8 +87,14 @@ class DdpgController:
             accel[i], turn_rate[i] = vessel_command(
                 self.actors[vessel.role], vessel.role, state[i], followed, goal,
                 (vessel.distance, vessel.angle), self.limits, self.follower_layout,
-                followed_previous)
+                followed_previous, plan)
         return accel, turn_rate
+
+
+def leader_plan(actor, leader_state, goal, limits):
+    """Return the leader actor's turn commands from this sample on (``mdp.leader_plan``)."""
+    return mdp.leader_plan(
+        lambda state: vessel_command(actor, LEADER, state, goal=goal)[1], leader_state, limits)
 
 
 def run_formation(formation, goal, controller, limits, max_steps, goal_tolerance=5.0):

@@ -583,7 +583,7 @@ def export_actors(actor, config, obs_scale, layouts, limits, out_dir, extra=None
         meta = {
             'metadata_version': METADATA_VERSION,
             'role': role,
-            'observation_layout': layout.as_dict() | {'size': layout.size},
+            'observation_layout': layout.as_dict(),
             'actions': [{'name': n, 'unit': u, 'min': -float(b), 'max': float(b)}
                         for (n, u), b in zip(ACTIONS[role], bounds[r, keep].tolist())],
             'turn_rate_feedforward': (layout.fields[feedforward_index]
