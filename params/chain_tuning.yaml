@@ -6,6 +6,8 @@
 seed: 3
 init_from: output/stage3   # exported actor set of DDPG stage 3 (leader.pt, left.pt, right.pt)
 export_dir: models
+follower_layout: ''        # '' keeps the source's; 'relative_plan' widens it by the leader plan
+added_input_scale: 10.0    # input gain of the widened inputs (rad/s: 0.07 -> 0.7)
 
 # Episodes, drawn by the DDPG trainer's env (the names of TrainConfig's fields)
 formation: params/formations/training_deep.yaml  # the triangle with a second and third rank
@@ -34,6 +36,11 @@ separation_weight: 1.0     # ... weight of that penalty
 iterations: 600
 lr: 3.0e-5                 # Adam, cosine decay to 0
 grad_clip: 1.0
+
+# Selection: the followers of the lowest loss on a fixed validation batch are exported
+validation_envs: 64        # episodes of that batch (0: export the last iteration)
+validation_seed: 0         # draws the batch; the same for every run seed
+validate_every: 50         # iterations between scores (and one before the first step)
 
 # Bookkeeping
 run_name: ''               # default chain-seed<seed>-<date>

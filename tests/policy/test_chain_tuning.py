@@ -187,7 +187,8 @@ def state_of(directory, role):
 
 
 def test_short_run_exports_tuned_followers_and_the_same_leader(tmp_path):
-    assert tune(tmp_path, 'smoke') == 0
+    # Without selection: the last iteration's followers.
+    assert tune(tmp_path, 'smoke', '--set', 'validation_envs=0') == 0
     out = tmp_path / 'smoke'
     actors = load_actors(str(out), chain_tuning.model_follower_layout(MODELS), LIMITS)
     assert set(actors) == {'leader', 'left', 'right'}
@@ -206,6 +207,20 @@ def test_short_run_exports_tuned_followers_and_the_same_leader(tmp_path):
                                      str(tmp_path / 'figures'), window=2)
     assert [os.path.basename(p) for p in written] == ['stage4_chain.png']
     assert os.path.getsize(written[0]) > 0
+
+
+def test_selection_exports_the_followers_of_the_best_validation_score(tmp_path):
+    # A learning rate far too large makes every step worse than the source actors.
+    assert tune(tmp_path, 'wild', '--set', 'lr=0.05', '--set', 'validation_envs=8',
+                '--set', 'validate_every=2') == 0
+    record = json.loads((tmp_path / 'wild' / 'left.json').read_text())['chain_tuning']
+    scores = dict(record['validation']['scores'])
+    assert sorted(scores) == [0, 2, 4]
+    assert record['validation']['exported_iteration'] == min(scores, key=scores.get) == 0
+    for role in chain_tuning.FOLLOWER_ROLES:
+        tuned, source = state_of(tmp_path / 'wild', role), state_of(MODELS, role)
+        for key in source:
+            torch.testing.assert_close(tuned[key], source[key], rtol=0, atol=0)
 
 
 def test_a_run_widened_to_the_leader_plan_exports_plan_actors(tmp_path):

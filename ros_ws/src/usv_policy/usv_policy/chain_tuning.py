@@ -89,6 +89,16 @@ class ChainTuningConfig:
         iterations, lr, grad_clip: Adam steps, its initial learning rate (cosine decay to
             zero over the iterations) and the gradient-norm clip.
 
+    Selection:
+        validation_envs, validation_seed, validate_every: a fixed batch of
+            ``validation_envs`` episodes, drawn once with ``validation_seed`` (the same for
+            every run seed, so runs compare), is scored with the loss before the first
+            step and every ``validate_every`` iterations; the followers of the lowest
+            score are exported, so the stage never exports actors that score worse than
+            its source. Gradients through closed-loop rollouts of 90 samples make the
+            stage chaotic: runs that differ in rounding only end far apart
+            (``models/TRAINING.md``). ``validation_envs: 0`` exports the last iteration.
+
     Bookkeeping: ``seed`` (python, numpy and torch; the episodes), ``run_name``,
     ``checkpoint_dir`` and ``checkpoint_every`` (iterations), ``log_every_s`` (progress
     lines) and ``threads`` (torch threads; 1 keeps a run deterministic on this machine).
@@ -121,6 +131,9 @@ class ChainTuningConfig:
     iterations: int = 600
     lr: float = 3.0e-5
     grad_clip: float = 1.0
+    validation_envs: int = 64
+    validation_seed: int = 0
+    validate_every: int = 50
     run_name: str = ''
     checkpoint_dir: str = 'checkpoints'
     checkpoint_every: int = 100
@@ -156,6 +169,8 @@ class ChainTuningConfig:
              or self.follower_layout in mdp.FOLLOWER_LAYOUTS,
              f"'' or one of {sorted(mdp.FOLLOWER_LAYOUTS)}"),
             ('added_input_scale', self.added_input_scale > 0.0, '> 0'),
+            ('validation_envs', self.validation_envs >= 0, '>= 0'),
+            ('validate_every', self.validate_every >= 1, '>= 1'),
         )
         for name, ok, wanted in checks:
             if not ok:
@@ -509,6 +524,23 @@ def run(argv=None):
     # The env's own observations go unused, so it keeps the source's layout, which it knows.
     envs = TrainingFormation(episode_options(config, source_layout), formation, limits, rng)
     rollout = ChainRollout(formation, limits, leader, followers, layout)
+    validation = None
+    if config.validation_envs:
+        validation = draw_episodes(TrainingFormation(
+            episode_options(dataclasses.replace(config, num_envs=config.validation_envs),
+                            source_layout),
+            formation, limits, np.random.default_rng(config.validation_seed)))
+    # (iteration, validation loss) rows, and the lowest one's followers.
+    validations, best = [], {'iteration': None, 'loss': math.inf, 'followers': None}
+
+    def validate(iteration):
+        with torch.no_grad():
+            loss = float(batch_loss(rollout, validation, config)[0])
+        validations.append((iteration, loss))
+        if loss < best['loss']:
+            best.update(iteration=iteration, loss=loss, followers={
+                role: {k: v.clone() for k, v in followers[role].state_dict().items()}
+                for role in FOLLOWER_ROLES})
 
     start, elapsed_before, history = 0, 0.0, []
     if checkpoint is not None:
@@ -520,6 +552,8 @@ def run(argv=None):
         envs.env._rng.bit_generator.state = checkpoint['env_rng']
         start, elapsed_before = checkpoint['iteration'], checkpoint['elapsed']
         history = checkpoint['history']
+        validations[:] = checkpoint['validations']
+        best.update(checkpoint['best'])
         print(f'resumed {args.resume} at iteration {start}', flush=True)
     run_dir = os.path.join(config.checkpoint_dir, config.run_name)
     os.makedirs(run_dir, exist_ok=True)
@@ -532,6 +566,7 @@ def run(argv=None):
                  'optimizer': optimizer.state_dict(), 'schedule': schedule.state_dict(),
                  'numpy_rng': rng.bit_generator.state,
                  'env_rng': envs.env._rng.bit_generator.state,
+                 'validations': validations, 'best': best,
                  **{role: followers[role].state_dict() for role in FOLLOWER_ROLES}}
         tmp = os.path.join(run_dir, 'latest.pt.tmp')
         torch.save(state, tmp)
@@ -539,13 +574,11 @@ def run(argv=None):
 
     t0 = time.time()
     last_log = -math.inf
+    if validation is not None and not validations:
+        validate(0)
     for iteration in range(start, config.iterations):
-        state, distance, angle, goal = draw_episodes(envs)
-        states, active = rollout.run(state, distance, angle, goal, config.max_steps,
-                                     config.goal_tolerance)
-        distance_error, angle_error = rollout.errors(states, distance, angle)
-        loss = (chain_loss(distance_error, angle_error, active, config)
-                + separation_penalty(states, active, config))
+        loss, distance_error, angle_error, active = batch_loss(
+            rollout, draw_episodes(envs), config)
         optimizer.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(parameters, config.grad_clip)
@@ -554,16 +587,21 @@ def run(argv=None):
         history.append(summarize_batch(loss, distance_error, angle_error, active, config))
         elapsed = elapsed_before + time.time() - t0
         done = iteration + 1
+        if validation is not None and (done % config.validate_every == 0
+                                       or done == config.iterations):
+            validate(done)
         if done % config.checkpoint_every == 0 or done == config.iterations:
             save_checkpoint(done, elapsed)
         if time.time() - last_log >= config.log_every_s or done == config.iterations:
             last_log = time.time()
             recent = np.array(history[-20:])
             per_iteration = (time.time() - t0) / (done - start)
+            selected = (f' | validation {validations[-1][1]:.3f} (best {best["loss"]:.3f} at '
+                        f'{best["iteration"]})' if validations else '')
             print(f'iteration {done}/{config.iterations} loss {recent[:, 0].mean():.3f} '
                   f'derr {recent[:, 1].mean():.2f}m aerr {recent[:, 2].mean():.2f}deg '
-                  f'elapsed {elapsed:.0f}s eta {per_iteration * (config.iterations - done):.0f}s',
-                  flush=True)
+                  f'elapsed {elapsed:.0f}s eta {per_iteration * (config.iterations - done):.0f}s'
+                  + selected, flush=True)
     elapsed = elapsed_before + time.time() - t0
     # One row per iteration: loss, mean |d err| (m), mean |angle err| (deg); usv_policy.report.
     np.save(os.path.join(run_dir, 'history.npy'), np.array(history))
@@ -571,9 +609,27 @@ def run(argv=None):
               'wall_time_s': round(elapsed, 1),
               'final_loss': float(np.mean([h[0] for h in history[-20:]])),
               'source': config.init_from}
+    if best['followers'] is not None:
+        for role in FOLLOWER_ROLES:
+            followers[role].load_state_dict(best['followers'][role])
+        record['validation'] = {'exported_iteration': best['iteration'],
+                                'exported_loss': best['loss'], 'scores': validations}
     export(followers, config.init_from, config.export_dir, record, layout)
-    print(f'done in {elapsed:.0f} s; exported {config.export_dir}', flush=True)
+    print(f'done in {elapsed:.0f} s; exported {config.export_dir}'
+          + (f' (iteration {best["iteration"]}, validation loss {best["loss"]:.3f})'
+             if best['followers'] is not None else ''), flush=True)
     return config.export_dir
+
+
+def batch_loss(rollout, batch, config):
+    """Roll ``batch`` (:func:`draw_episodes`) out; return the loss, the errors and ``active``."""
+    state, distance, angle, goal = batch
+    states, active = rollout.run(state, distance, angle, goal, config.max_steps,
+                                 config.goal_tolerance)
+    distance_error, angle_error = rollout.errors(states, distance, angle)
+    loss = (chain_loss(distance_error, angle_error, active, config)
+            + separation_penalty(states, active, config))
+    return loss, distance_error, angle_error, active
 
 
 def summarize_batch(loss, distance_error, angle_error, active, config):
