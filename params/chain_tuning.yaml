@@ -29,6 +29,7 @@ distance_scale_m: 1.0
 angle_scale_deg: 2.0
 objective: bar             # each follower's second-half mean errors, squared ('samples': every sample)
 loss_start: 10             # first sample counted by 'samples'
+outlier_cap: 0.0           # > 0: a follower's mean error beyond it counts linearly, not squared
 separation_m: 0.0          # > 0: penalise vessel pairs closer than this, m (0: off)
 separation_weight: 1.0     # ... weight of that penalty
 

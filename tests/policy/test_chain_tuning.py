@@ -273,6 +273,19 @@ def test_bad_options_are_refused_by_name(tmp_path, capsys, override, named):
     assert not (tmp_path / 'bad').exists()
 
 
+def test_the_outlier_cap_makes_errors_beyond_it_count_linearly():
+    active = torch.ones(5, 1)
+    # Followers 3 m and 1 m off at every sample; angles on their slots.
+    distance = torch.tensor([3.0, 1.0]).expand(5, 1, 2)
+    angle = torch.zeros(5, 1, 2)
+    squared = chain_tuning.ChainTuningConfig(objective='bar')
+    capped = dataclasses.replace(squared, outlier_cap=2.0)
+    assert float(chain_tuning.chain_loss(distance, angle, active, squared, 0.0)) == (
+        pytest.approx((9.0 + 1.0) / 2))
+    assert float(chain_tuning.chain_loss(distance, angle, active, capped, 0.0)) == (
+        pytest.approx((2 * 2.0 * 3.0 - 4.0 + 1.0) / 2))
+
+
 def test_separation_penalty_counts_close_pairs_only():
     config = chain_tuning.ChainTuningConfig(separation_m=10.0, separation_weight=2.0)
     states = torch.zeros(2, 1, 3, 4)

@@ -81,6 +81,10 @@ class ChainTuningConfig:
             sample from ``loss_start`` on. See :func:`chain_loss`.
         loss_start: the first sample counted by ``'samples'``; the ones before are the
             start transient, which the bar does not score either.
+        outlier_cap: with ``'bar'`` and a cap > 0, a follower's mean error beyond the cap
+            (in bar units) counts linearly instead of squared (Huber's loss), so that one
+            follower far off, say in a copy that starts tangled, cannot steer a whole step;
+            0 squares every error.
         separation_m, separation_weight: with ``separation_m`` > 0, the loss adds
             ``separation_weight`` times the mean over samples of
             ``sum over vessel pairs of relu(1 - distance / separation_m)^2``; 0 turns it
@@ -126,6 +130,7 @@ class ChainTuningConfig:
     angle_scale_deg: float = 2.0
     objective: str = 'bar'
     loss_start: int = 10
+    outlier_cap: float = 0.0
     separation_m: float = 0.0
     separation_weight: float = 1.0
     iterations: int = 600
@@ -164,6 +169,7 @@ class ChainTuningConfig:
             ('threads', self.threads >= 1, '>= 1'),
             ('separation_m', self.separation_m >= 0.0, '>= 0'),
             ('separation_weight', self.separation_weight >= 0.0, '>= 0'),
+            ('outlier_cap', self.outlier_cap >= 0.0, '>= 0'),
             ('objective', self.objective in ('samples', 'bar'), "'samples' or 'bar'"),
             ('follower_layout', not self.follower_layout
              or self.follower_layout in mdp.FOLLOWER_LAYOUTS,
@@ -382,8 +388,9 @@ def chain_loss(distance_error, angle_error, active, config, smooth=1e-3):
     ``|d err| / distance_scale_m + |angle err| / angle_scale_deg``. ``'bar'``: what the bar
     scores, each follower's mean errors over the second half of its copy's run (the run
     ends where the leader arrives, as in :func:`usv_formation.metrics.summarize_run`), in
-    the same units, squared so that the followers furthest outside weigh most, and averaged.
-    ``|x|`` is ``sqrt(x^2 + smooth)``, whose gradient is defined at 0.
+    the same units, squared so that the followers furthest outside weigh most (linearly
+    beyond ``config.outlier_cap``, if > 0), and averaged. ``|x|`` is ``sqrt(x^2 + smooth)``,
+    whose gradient is defined at 0.
     """
     distance = torch.sqrt((distance_error / config.distance_scale_m) ** 2 + smooth)
     angle = torch.sqrt((angle_error / math.radians(config.angle_scale_deg)) ** 2 + smooth)
@@ -391,8 +398,13 @@ def chain_loss(distance_error, angle_error, active, config, smooth=1e-3):
         length = active.sum(0).long() - 1
         window = counted_samples(active, (length // 2)[None, :])
         count = window.sum(0).clamp(min=1.0)
-        return ((((distance * window).sum(0) / count) ** 2
-                 + ((angle * window).sum(0) / count) ** 2).mean())
+        means = torch.stack([(distance * window).sum(0) / count,
+                             (angle * window).sum(0) / count])
+        cap = config.outlier_cap
+        if cap > 0.0:
+            return torch.where(means < cap, means ** 2,
+                               2.0 * cap * means - cap ** 2).sum(0).mean()
+        return (means ** 2).sum(0).mean()
     return window_mean(distance + angle, counted_samples(active, config.loss_start))
 
 
