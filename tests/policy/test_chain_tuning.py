@@ -15,7 +15,7 @@ import torch
 from usv_formation import kinematics, mdp, metrics
 from usv_formation.formation import load_formation
 from usv_policy import chain_tuning, report
-from usv_policy.actor import load_actor, load_actors
+from usv_policy.actor import ExportedActor, load_actor, load_actors
 from usv_policy.rollout import DdpgController, run_formation
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -111,14 +111,35 @@ def test_rollout_is_the_evaluators_run():
     assert float(loss) == pytest.approx(score, rel=1e-5)
 
 
-def test_a_plan_layout_rollout_is_the_evaluators_run(tmp_path):
-    # Shipped actors widened to the leader plan, with random weights on the plan inputs so
-    # that the plan steers them: torch rollout and evaluator must see the same plan.
+@pytest.fixture(scope='module')
+def relative_models(tmp_path_factory):
+    """Return a 'relative' actor set: the shipped one, or it without its plan inputs."""
+    if chain_tuning.model_follower_layout(MODELS) == 'relative':
+        return MODELS
+    out = tmp_path_factory.mktemp('relative')
+    layout = mdp.follower_layout('relative')
+    for role in ('leader', 'left', 'right'):
+        meta = json.loads(open(os.path.join(MODELS, f'{role}.json'), encoding='utf-8').read())
+        module = torch.jit.load(os.path.join(MODELS, f'{role}.pt'))
+        if role != 'leader':
+            state = dict(module.state_dict())
+            state['net.0.weight'] = state['net.0.weight'][:, :layout.size]
+            state['obs_scale'] = state['obs_scale'][:layout.size]
+            module = torch.jit.script(ExportedActor.from_state_dict(state))
+            meta['observation_layout'] = layout.as_dict()
+        module.save(str(out / f'{role}.pt'))
+        (out / f'{role}.json').write_text(json.dumps(meta))
+    return str(out)
+
+
+def test_a_plan_layout_rollout_is_the_evaluators_run(tmp_path, relative_models):
+    # 'relative' actors widened to the leader plan, with random weights on the plan inputs
+    # so that the plan steers them: torch rollout and evaluator must see the same plan.
     torch.manual_seed(0)
-    leader = load_actor(MODELS, 'leader', 'relative', LIMITS).module
+    leader = load_actor(relative_models, 'leader', 'relative', LIMITS).module
     followers = {}
     for role in chain_tuning.FOLLOWER_ROLES:
-        source = load_actor(MODELS, role, 'relative', LIMITS)
+        source = load_actor(relative_models, role, 'relative', LIMITS)
         widened = chain_tuning.trainable_actor(source, 'relative_plan', 10.0)
         observation = torch.randn(5, 7)
         with torch.no_grad():
@@ -129,7 +150,8 @@ def test_a_plan_layout_rollout_is_the_evaluators_run(tmp_path):
             widened.net[0].weight[:, 7:] = torch.randn(widened.net[0].out_features,
                                                        mdp.PLAN_HORIZON) * 0.2
         followers[role] = widened
-    chain_tuning.export(followers, MODELS, str(tmp_path), {'test': True}, 'relative_plan')
+    chain_tuning.export(followers, relative_models, str(tmp_path), {'test': True},
+                        'relative_plan')
     meta = json.loads((tmp_path / 'left.json').read_text())
     assert meta['observation_layout']['name'] == 'relative_plan'
     assert meta['widened_inputs'] == list(mdp.follower_layout('relative_plan').fields[7:])
@@ -138,13 +160,13 @@ def test_a_plan_layout_rollout_is_the_evaluators_run(tmp_path):
     rollout = chain_tuning.ChainRollout(formation, LIMITS, leader, followers, 'relative_plan',
                                         torch.float64)
     expected = roll_as_the_evaluator(rollout, formation, goal, str(tmp_path))[0]
-    unplanned = run_formation(formation, goal, DdpgController(formation, LIMITS, MODELS,
-                                                              'relative'), LIMITS, 300)
+    unplanned = run_formation(formation, goal, DdpgController(
+        formation, LIMITS, relative_models, 'relative'), LIMITS, 300)
     assert np.abs(expected[-1, 1:] - unplanned[-1, 1:]).max() > 1.0
 
 
-def test_a_layout_that_does_not_extend_the_source_is_refused():
-    source = load_actor(MODELS, 'left', 'relative', LIMITS)
+def test_a_layout_that_does_not_extend_the_source_is_refused(relative_models):
+    source = load_actor(relative_models, 'left', 'relative', LIMITS)
     with pytest.raises(ValueError, match="cannot be widened to 'paper'"):
         chain_tuning.trainable_actor(source, 'paper')
 
