@@ -39,7 +39,7 @@ lr: 3.0e-5                 # Adam, cosine decay to 0
 grad_clip: 1.0
 
 # Selection: the followers of the lowest loss on a fixed validation batch are exported
-validation_envs: 64        # episodes of that batch (0: export the last iteration)
+validation_envs: 0         # episodes of that batch; 0: off, the last iteration is exported
 validation_seed: 0         # draws the batch; the same for every run seed
 validate_every: 50         # iterations between scores (and one before the first step)
 

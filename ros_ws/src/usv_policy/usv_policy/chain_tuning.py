@@ -97,11 +97,12 @@ class ChainTuningConfig:
         validation_envs, validation_seed, validate_every: a fixed batch of
             ``validation_envs`` episodes, drawn once with ``validation_seed`` (the same for
             every run seed, so runs compare), is scored with the loss before the first
-            step and every ``validate_every`` iterations; the followers of the lowest
-            score are exported, so the stage never exports actors that score worse than
-            its source. Gradients through closed-loop rollouts of 90 samples make the
-            stage chaotic: runs that differ in rounding only end far apart
-            (``models/TRAINING.md``). ``validation_envs: 0`` exports the last iteration.
+            step and every ``validate_every`` iterations, and the followers of the lowest
+            score are exported instead of the last iteration's (``0``: off, the default).
+            Gradients through closed-loop rollouts of 90 samples make the stage chaotic:
+            runs that differ in the order of floating-point operations only end far apart.
+            The batch is of the training formation, and in session 12 its best iteration
+            did not predict the bar's formations (``models/TRAINING.md``).
 
     Bookkeeping: ``seed`` (python, numpy and torch; the episodes), ``run_name``,
     ``checkpoint_dir`` and ``checkpoint_every`` (iterations), ``log_every_s`` (progress
@@ -136,7 +137,7 @@ class ChainTuningConfig:
     iterations: int = 600
     lr: float = 3.0e-5
     grad_clip: float = 1.0
-    validation_envs: int = 64
+    validation_envs: int = 0
     validation_seed: int = 0
     validate_every: int = 50
     run_name: str = ''
