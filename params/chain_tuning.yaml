@@ -37,6 +37,7 @@ separation_weight: 1.0     # ... weight of that penalty
 iterations: 600
 lr: 3.0e-5                 # Adam, cosine decay to 0
 grad_clip: 1.0
+state_grad_clip: 0.0       # > 0: clip each rollout's state gradient to this norm at every sample (0: off)
 
 # Selection: the followers of the lowest loss on a fixed validation batch are exported
 validation_envs: 0         # episodes of that batch; 0: off, the last iteration is exported

@@ -171,6 +171,26 @@ def test_a_layout_that_does_not_extend_the_source_is_refused(relative_models):
         chain_tuning.trainable_actor(source, 'paper')
 
 
+def test_the_state_gradient_clip_bounds_what_flows_back_through_time():
+    config = chain_tuning.ChainTuningConfig(max_steps=30)
+    formation = load_formation(os.path.join(ROOT, config.formation))
+    envs = chain_tuning.TrainingFormation(
+        chain_tuning.episode_options(dataclasses.replace(config, num_envs=4), 'relative'),
+        formation, LIMITS, np.random.default_rng(4))
+    batch = chain_tuning.draw_episodes(envs)
+
+    def gradient(clip):
+        rollout = shipped_rollout(formation, torch.float32)
+        rollout.state_grad_clip = clip
+        chain_tuning.batch_loss(rollout, batch, config)[0].backward()
+        return torch.cat([p.grad.flatten() for module in rollout.followers.values()
+                          for p in module.parameters()])
+
+    unclipped = gradient(0.0)
+    assert torch.equal(gradient(1e30), unclipped)
+    assert float(gradient(1e-6).norm()) < 1e-3 * float(unclipped.norm())
+
+
 def test_gradient_steps_lower_the_loss_of_a_batch():
     config = chain_tuning.ChainTuningConfig(max_steps=30, loss_start=5)
     formation = load_formation(os.path.join(ROOT, config.formation))

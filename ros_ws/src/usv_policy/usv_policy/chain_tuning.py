@@ -92,6 +92,11 @@ class ChainTuningConfig:
             cost to the vessels around it.
         iterations, lr, grad_clip: Adam steps, its initial learning rate (cosine decay to
             zero over the iterations) and the gradient-norm clip.
+        state_grad_clip: with a value > 0, the gradient of the loss with respect to each
+            rollout's state at each sample is scaled to at most this norm on its way back
+            through time (:class:`ChainRollout`); 0: off. In a quarter of the rollouts the
+            closed loop amplifies it to 1e9-1e11 (the median is 0.1), so ``grad_clip``
+            alone leaves a step pointing where one rollout's instability points.
 
     Selection:
         validation_envs, validation_seed, validate_every: a fixed batch of
@@ -137,6 +142,7 @@ class ChainTuningConfig:
     iterations: int = 600
     lr: float = 3.0e-5
     grad_clip: float = 1.0
+    state_grad_clip: float = 0.0
     validation_envs: int = 0
     validation_seed: int = 0
     validate_every: int = 50
@@ -171,6 +177,7 @@ class ChainTuningConfig:
             ('separation_m', self.separation_m >= 0.0, '>= 0'),
             ('separation_weight', self.separation_weight >= 0.0, '>= 0'),
             ('outlier_cap', self.outlier_cap >= 0.0, '>= 0'),
+            ('state_grad_clip', self.state_grad_clip >= 0.0, '>= 0'),
             ('objective', self.objective in ('samples', 'bar'), "'samples' or 'bar'"),
             ('follower_layout', not self.follower_layout
              or self.follower_layout in mdp.FOLLOWER_LAYOUTS,
@@ -288,9 +295,12 @@ class ChainRollout:
             ``{'left': module, 'right': module}``.
         layout: the followers' observation layout name.
         dtype: torch dtype of the rollout.
+        state_grad_clip: > 0: the norm each rollout's state gradient is clipped to at every
+            sample on the backward pass (``ChainTuningConfig.state_grad_clip``).
     """
 
-    def __init__(self, formation, limits, leader, followers, layout, dtype=torch.float32):
+    def __init__(self, formation, limits, leader, followers, layout, dtype=torch.float32,
+                 state_grad_clip=0.0):
         topology = formation.topology()
         self.limits = limits
         self.leader = leader
@@ -298,6 +308,7 @@ class ChainRollout:
         self.layout = layout
         self.plan_horizon = mdp.follower_layout(layout).plan_horizon
         self.dtype = dtype
+        self.state_grad_clip = state_grad_clip
         self.follower_index = torch.as_tensor(topology.follower_index)
         self.followed = torch.as_tensor(topology.followed[topology.follower_index])
         side = topology.side[topology.follower_index]
@@ -370,11 +381,18 @@ class ChainRollout:
             accel, turn_rate = self.actions(state, previous, distance, angle, goal, plan)
             previous, state = state, step(state, accel, turn_rate, self.bounds,
                                           self.limits.sample_time)
+            if self.state_grad_clip > 0.0 and state.requires_grad:
+                state.register_hook(self._clip_state_gradient)
             arrived = torch.hypot(goal[:, 0] - previous[:, 0, kinematics.X],
                                   goal[:, 1] - previous[:, 0, kinematics.Y]) <= goal_tolerance
             states.append(state)
             active.append(active[-1] * (~arrived).to(self.dtype))
         return torch.stack(states), torch.stack(active)
+
+    def _clip_state_gradient(self, gradient):
+        norm = gradient.flatten(1).norm(dim=1).clamp(min=1e-30)
+        scale = (self.state_grad_clip / norm).clamp(max=1.0)
+        return gradient * scale.view(-1, *(1,) * (gradient.dim() - 1)).to(gradient.dtype)
 
     def errors(self, states, distance, angle):
         """Every follower's ``(distance_error, angle_error)`` at every sample, ``(S+1, K, F)``."""
@@ -536,7 +554,8 @@ def run(argv=None):
     formation = formation_lib.load_formation(config.formation)
     # The env's own observations go unused, so it keeps the source's layout, which it knows.
     envs = TrainingFormation(episode_options(config, source_layout), formation, limits, rng)
-    rollout = ChainRollout(formation, limits, leader, followers, layout)
+    rollout = ChainRollout(formation, limits, leader, followers, layout,
+                           state_grad_clip=config.state_grad_clip)
     validation = None
     if config.validation_envs:
         validation = draw_episodes(TrainingFormation(
