@@ -99,8 +99,12 @@ def bound(formation, goal, limits, models, iterations, lr):
         samples = int(active[:, 0].sum())
         states = states[:samples]
         previous = torch.cat([states[:1], states[:-1]])
-        accel, turn_rate = zip(*(actors.actions(states[k], previous[k], distance, angle,
-                                                target) for k in range(samples - 1)))
+        horizon = actors.plan_horizon
+        plans = (actors.leader_plans(start[:, 0], target, samples - 1 + horizon)
+                 if horizon else None)
+        accel, turn_rate = zip(*(actors.actions(
+            states[k], previous[k], distance, angle, target,
+            plans[:, k:k + horizon] if horizon else None) for k in range(samples - 1)))
     accel = torch.cat(accel)[:, 1:].clone().requires_grad_(True)
     turn_rate = torch.cat(turn_rate)[:, 1:].clone().requires_grad_(True)
     rollout = OpenLoopRollout(formation, limits, leader, layout, accel, turn_rate)

@@ -552,15 +552,15 @@ def run(argv=None):
 
     # Episodes: the trainer's env (goals, slots and start offsets) with this stage's options.
     formation = formation_lib.load_formation(config.formation)
-    # The env's own observations go unused, so it keeps the source's layout, which it knows.
-    envs = TrainingFormation(episode_options(config, source_layout), formation, limits, rng)
+    # The env draws the episodes; its observations go unused, so any layout it computes does.
+    envs = TrainingFormation(episode_options(config, 'paper'), formation, limits, rng)
     rollout = ChainRollout(formation, limits, leader, followers, layout,
                            state_grad_clip=config.state_grad_clip)
     validation = None
     if config.validation_envs:
         validation = draw_episodes(TrainingFormation(
             episode_options(dataclasses.replace(config, num_envs=config.validation_envs),
-                            source_layout),
+                            'paper'),
             formation, limits, np.random.default_rng(config.validation_seed)))
     # (iteration, validation loss) rows, and the lowest one's followers.
     validations, best = [], {'iteration': None, 'loss': math.inf, 'followers': None}
