@@ -6,17 +6,17 @@
 seed: 3
 init_from: output/stage3   # exported actor set of DDPG stage 3 (leader.pt, left.pt, right.pt)
 export_dir: models
-follower_layout: ''        # '' keeps the source's; 'relative_plan' widens it by the leader plan
+follower_layout: relative_plan  # widens the source ('relative') by the leader plan; '': keep
 added_input_scale: 10.0    # input gain of the widened inputs (rad/s: 0.07 -> 0.7)
 
 # Episodes, drawn by the DDPG trainer's env (the names of TrainConfig's fields)
-formation: params/formations/training_deep.yaml  # the triangle with a second and third rank
+formation: params/formations/training_diamond.yaml  # diamond8's chains at the training slots
 vessels: params/vessels.yaml
 num_envs: 32               # rollouts per gradient step
 max_steps: 90              # samples per rollout (a copy stops counting where its leader arrives)
 goal_tolerance: 5.0
 area: [0.0, 0.0, 500.0, 500.0]
-slot_fraction: 0.5         # share of rollouts whose followers get random slots ...
+slot_fraction: 0.0         # share of rollouts whose followers get random slots ...
 slot_distance_range: [28.0, 42.0]    # ... distance drawn from, m (DDPG stage 2's range)
 slot_angle_deg_range: [120.0, 155.0]  # ... formation angle drawn from, deg
 start_jitter_fraction: 1.0  # share of rollouts with every follower moved off its start ...
@@ -35,9 +35,9 @@ separation_weight: 1.0     # ... weight of that penalty
 
 # Optimiser
 iterations: 600
-lr: 3.0e-5                 # Adam, cosine decay to 0
+lr: 1.0e-4                 # Adam, cosine decay to 0
 grad_clip: 1.0
-state_grad_clip: 0.0       # > 0: clip each rollout's state gradient to this norm at every sample (0: off)
+state_grad_clip: 1.0       # clip each rollout's state gradient to this norm at every sample (0: off)
 
 # Selection: the followers of the lowest loss on a fixed validation batch are exported
 validation_envs: 0         # episodes of that batch; 0: off, the last iteration is exported
