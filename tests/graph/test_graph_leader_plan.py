@@ -1,9 +1,10 @@
 """The leader plan travels down the chains: leader -> first rank -> second rank.
 
-Actors widened to layout 'relative_plan' by a short chain-tuning run (a large learning rate,
-so that the plan steers them) fly case2 in lockstep, one process per vessel: the graph equals
-the offline evaluator, which rolls the leader forward itself, and every command carries the
-leader's coming turns. A plan follower behind a node that forwards no plan falls back.
+Plan actors from a short chain-tuning run of the shipped ones (widened to layout
+'relative_plan' if they lack it; a large learning rate, so that the plan steers them) fly
+case2 in lockstep, one process per vessel: the graph equals the offline evaluator, which
+rolls the leader forward itself, and every command carries the leader's coming turns. A plan
+follower behind a node that forwards no plan falls back.
 """
 
 import math
