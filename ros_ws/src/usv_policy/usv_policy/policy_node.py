@@ -64,12 +64,13 @@ class VesselController:
         self.models_dir = models_dir
         self.limits = limits
         self.follower_layout = None
-        self.uses_plan = False
+        # Leader plan entries the follower actor observes (0: none).
+        self.plan_horizon = 0
         if kind == 'ddpg':
             from usv_policy.evaluate import model_follower_layout
 
             self.follower_layout = model_follower_layout(models_dir)
-            self.uses_plan = mdp.follower_layout(self.follower_layout).plan_horizon > 0
+            self.plan_horizon = mdp.follower_layout(self.follower_layout).plan_horizon
 
     def prepare(self, role):
         """Load (once per process) the actor of ``role``; raises on a missing/bad model."""
@@ -325,7 +326,7 @@ class PolicyNode(Node):
             if follow:
                 self._unsubscribe_followed = self._states.subscribe(
                     follow, self._on_followed_state)
-                if self.controller.uses_plan:
+                if self.controller.plan_horizon:
                     # Transient local, as its commands are published: a plan sent before
                     # this reader matched still comes.
                     self._plan_sub = self.create_subscription(
@@ -387,7 +388,7 @@ class PolicyNode(Node):
                 return None, (f'leader plan from {self.follow_id} is stale (newest: '
                               f'{"none" if newest is None else f"step {newest}"})')
             plan, age = self.plans[newest], step - newest
-        horizon = mdp.follower_layout(self.controller.follower_layout).plan_horizon
+        horizon = self.controller.plan_horizon
         if len(plan) != horizon:
             return None, (f'{self.follow_id} sends a leader plan of {len(plan)} entries, the '
                           f'model observes {horizon} (does its node run a plan model?)')
@@ -438,7 +439,7 @@ class PolicyNode(Node):
             if followed is not None and not np.isfinite(followed).all():
                 reason = f'state of {self.follow_id} is not finite'
             slot = (assignment.distance, assignment.angle)
-            if reason is None and self.controller.uses_plan:
+            if reason is None and self.controller.plan_horizon:
                 plan, reason = self._leader_plan(step, timed_out)
                 if plan is None and reason is None:
                     self._wait_for(step)

@@ -63,6 +63,7 @@ class DdpgController:
         self.formation = formation
         self.limits = limits
         self.follower_layout = follower_layout
+        self.plan_horizon = mdp.follower_layout(follower_layout).plan_horizon
         self.actors = load_actors(models_dir, follower_layout, limits)
         self._followed = [None if v.role == LEADER else formation.index(v.follow)
                           for v in formation.vessels]
@@ -78,7 +79,7 @@ class DdpgController:
         count = len(self.formation.vessels)
         accel, turn_rate = np.zeros(count), np.zeros(count)
         plan = None
-        if mdp.follower_layout(self.follower_layout).plan_horizon:
+        if self.plan_horizon:
             plan = leader_plan(self.actors[LEADER], state[0], goal, self.limits)
         for i, vessel in enumerate(self.formation.vessels):
             m = self._followed[i]
