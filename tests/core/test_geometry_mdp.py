@@ -125,24 +125,50 @@ def test_relative_plan_layout_appends_the_leader_plan_and_needs_it():
         mdp.follower_observation(*args, plan[:-1])
 
 
-def test_the_leader_plan_is_the_commands_the_leader_then_sends():
+def classical_leader_run(goal, samples, horizon=mdp.PLAN_HORIZON):
+    """Fly the classical leader to ``goal``; return its turn commands and its plans."""
     limits = kinematics.VesselLimits()
     bounds = kinematics.action_bounds([True], limits)
-    goal = np.array([50.0, 50.0])
 
     def turn_rate_of(leader):
-        return float(classical.leader_action(leader, goal, limits))
+        return float(classical.leader_action(leader, np.asarray(goal), limits))
 
     leader = np.array([[250.0, 250.0, 5.0, math.pi / 2.0]])
     sent, plans = [], []
-    for _ in range(40):
-        plans.append(mdp.leader_plan(turn_rate_of, leader[0], limits))
+    for _ in range(samples):
+        plans.append(mdp.leader_plan(turn_rate_of, leader[0], limits, horizon))
         sent.append(turn_rate_of(leader[0]))
         leader = kinematics.step(leader, np.zeros(1), np.array(sent[-1:]), bounds,
                                  limits.sample_time)
-    assert max(map(abs, sent)) == pytest.approx(limits.leader_turn_rate_max)
+    return sent, plans
+
+
+def test_the_leader_plan_is_the_commands_the_leader_then_sends():
+    sent, plans = classical_leader_run((50.0, 50.0), 40)
+    assert max(map(abs, sent)) == pytest.approx(kinematics.VesselLimits().leader_turn_rate_max)
     for k in range(40 - mdp.PLAN_HORIZON):
         assert plans[k].tolist() == sent[k:k + mdp.PLAN_HORIZON]
+
+
+def test_a_later_steps_window_of_a_longer_plan_is_that_steps_plan():
+    _, plans = classical_leader_run((450.0, 50.0), 30)
+    _, long_plans = classical_leader_run((450.0, 50.0), 30, mdp.PLAN_HORIZON + mdp.PLAN_RELAY)
+    for k in range(mdp.PLAN_RELAY, 30):
+        for age in range(mdp.PLAN_RELAY + 1):
+            window, missing = mdp.plan_window(long_plans[k - age], k - age, k)
+            assert (window.tolist(), missing) == (plans[k].tolist(), 0), (k, age)
+    # Beyond the relay the window holds the plan's last entry.
+    window, missing = mdp.plan_window(long_plans[0], 0, mdp.PLAN_RELAY + 3)
+    assert missing == 3
+    assert window.tolist() == long_plans[0][mdp.PLAN_RELAY + 3:].tolist() + [
+        long_plans[0][-1]] * 3
+
+
+def test_plan_window_refuses_a_short_plan_and_one_from_a_later_step():
+    with pytest.raises(ValueError, match='a leader plan of 0 entries, the model observes 10'):
+        mdp.plan_window([], 4, 4)
+    with pytest.raises(ValueError, match='from step 5, after step 4'):
+        mdp.plan_window(np.zeros(20), 5, 4)
 
 
 def test_leader_reward_zero_at_goal():

@@ -3,8 +3,9 @@
 Plan actors from a short chain-tuning run of the shipped ones (widened to layout
 'relative_plan' if they lack it; a large learning rate, so that the plan steers them) fly
 case2 in lockstep, one process per vessel: the graph equals the offline evaluator, which
-rolls the leader forward itself, and every command carries the leader's coming turns. A plan
-follower behind a node that forwards no plan falls back.
+rolls the leader forward itself at every step, although each rank takes its plan from the
+previous step's commands; every command carries the leader's coming turns. A plan follower
+behind a node that forwards no plan falls back.
 """
 
 import math
@@ -58,19 +59,33 @@ def test_case2_with_plan_actors_equals_the_offline_evaluator(launch, watch, plan
                                    expected[:, column, :2], rtol=0, atol=1e-6, err_msg=vid)
     for counters in watcher.sim_status.vessels:
         assert (counters.commands, counters.safe_fallback) == (steps, 0), counters
-    # Every command of a step carries the leader's plan of that step, and the plan is what
-    # the leader then sends.
+    # The leader's plan of a step is what it then sends; a follower r ranks behind forwards
+    # the leader's plan of step k - r, which came down the chain one step per rank.
     leader = watcher.commands['usv0']
     turns = [leader[k].turn_rate for k in range(steps)]
     assert max(map(abs, turns)) == pytest.approx(math.radians(4.0))
+    length = mdp.PLAN_HORIZON + mdp.PLAN_RELAY
     for k in range(steps):
         plan = list(leader[k].leader_plan)
-        assert len(plan) == mdp.PLAN_HORIZON
-        known = min(mdp.PLAN_HORIZON, steps - k)
+        assert (leader[k].leader_plan_step, len(plan)) == (k, length)
+        known = min(length, steps - k)
         assert plan[:known] == pytest.approx(turns[k:k + known], rel=0, abs=1e-7), k
-        for vid in ids[1:]:
-            assert list(watcher.commands[vid][k].leader_plan) == plan, (vid, k)
+    for vid in ids[1:]:
+        rank = rank_of(graph.formation, vid)
+        for k in range(steps):
+            command = watcher.commands[vid][k]
+            origin = max(0, k - rank)
+            assert command.leader_plan_step == origin, (vid, rank, k)
+            assert list(command.leader_plan) == list(leader[origin].leader_plan), (vid, k)
     assert graph.alive(), graph.describe()
+
+
+def rank_of(formation, vessel_id):
+    """Return the number of follow links from ``vessel_id`` up to the leader."""
+    rank, vessel = 0, formation.vessel(vessel_id)
+    while vessel.follow:
+        rank, vessel = rank + 1, formation.vessel(vessel.follow)
+    return rank
 
 
 def test_a_plan_follower_behind_a_node_without_the_plan_falls_back(launch, watch,

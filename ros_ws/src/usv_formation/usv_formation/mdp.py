@@ -28,6 +28,10 @@ from usv_formation.kinematics import action_bounds, HEADING, SPEED, step, X, Y
 
 # Samples of the leader's coming turn commands that layout 'relative_plan' observes.
 PLAN_HORIZON = 10
+# Entries the leader sends beyond PLAN_HORIZON: a follower up to this many ranks behind it
+# takes the window of its step from the plan that came with the previous step's commands
+# (:func:`plan_window`), so that no rank waits for the rank ahead to answer first.
+PLAN_RELAY = 10
 
 
 @dataclass(frozen=True)
@@ -224,6 +228,31 @@ def leader_plan(turn_rate_of, leader_state, limits, horizon=PLAN_HORIZON):
                           limits.leader_turn_rate_max)
         state = step(state, np.zeros(1), plan[i:i + 1], bounds, limits.sample_time)
     return plan
+
+
+def plan_window(plan, origin, step, horizon=PLAN_HORIZON):
+    """Return ``(window, missing)``: the ``horizon`` entries of ``plan`` for step ``step``.
+
+    ``plan`` holds the leader's commands from step ``origin`` on (:func:`leader_plan`); while
+    the leader's goal stays the same they are exactly its commands, so the window of a later
+    step is a slice. ``missing`` counts the entries the plan is too short for, filled with its
+    last one (0: the window is exact).
+
+    Raises:
+        ValueError: ``plan`` has fewer than ``horizon`` entries or ``origin`` is after ``step``.
+    """
+    plan = np.asarray(plan, dtype=float)
+    if plan.shape[-1] < horizon:
+        raise ValueError(f'a leader plan of {plan.shape[-1]} entries, the model observes '
+                         f'{horizon}')
+    offset = step - origin
+    if offset < 0:
+        raise ValueError(f'a leader plan from step {origin}, after step {step}')
+    window = plan[..., offset:offset + horizon]
+    missing = horizon - window.shape[-1]
+    if missing:
+        window = np.concatenate([window, np.repeat(plan[..., -1:], missing, axis=-1)], -1)
+    return window, missing
 
 
 def follower_reward(distance_error, angle_error, distance_req, weight_distance=1.0,

@@ -20,8 +20,10 @@ float64 turn_rate
 # hold heading (turn_rate 0) and keep the formation speed.
 bool safe_fallback
 
-# The formation leader's turn-rate commands [rad/s] for steps step, step + 1, ...: the leader
-# sends its own (its law rolled forward); a follower whose model observes the plan forwards
-# the one the vessel it follows sent for this step. Empty: no plan (other followers, or the
-# safe command).
+# The formation leader's turn-rate commands [rad/s] for steps leader_plan_step,
+# leader_plan_step + 1, ...: the leader sends its own (its law rolled forward, from this step
+# on); a follower whose model observes the plan forwards the one it used, which came with the
+# followed vessel's command of the step before (so leader_plan_step lags one step per rank).
+# Empty: no plan (other followers, or the safe command).
 float64[] leader_plan
+uint32 leader_plan_step

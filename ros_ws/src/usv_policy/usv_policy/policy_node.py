@@ -13,19 +13,25 @@ roster, the node takes that slot; otherwise it asks ``/formation/join`` (``follo
 ``distance``, ``angle_deg``, ``spawn``; an empty id lets the manager pick one) and exits with
 code 1 and the manager's reason when refused.
 
-Leader plan: every leader command carries the leader's next ``mdp.PLAN_HORIZON`` turn
-commands (``leader_plan``, its law rolled forward with eq. (1)). A follower whose models
-observe that plan (layout ``'relative_plan'``) also subscribes to the command topic of the
-vessel it follows, waits for that vessel's command of step ``k`` as for its state, and
-forwards the plan in its own command, so that each node still hears only itself and the
-vessel it follows. Until the first plan comes (the followed vessel's node may start later),
-it waits without falling back, as a vessel that has not joined yet.
+Leader plan: every leader command of step ``k`` carries the leader's turn commands for
+steps ``k`` to ``k + mdp.PLAN_HORIZON + mdp.PLAN_RELAY - 1`` (``leader_plan``, its law rolled
+forward with eq. (1), stamped ``leader_plan_step = k``). A follower whose models observe the
+plan (layout ``'relative_plan'``) also subscribes to the command topic of the vessel it
+follows and takes the ``PLAN_HORIZON`` entries for step ``k`` (``mdp.plan_window``) from the
+plan that came with that vessel's command of step ``k - 1`` (of step ``k`` at the first
+step), which it forwards in its own command: each node still hears only itself and the
+vessel it follows, and no rank waits for the one ahead. While the leader's goal stays the
+same the plan is exact whatever its age, so this changes no command; for the first
+``rank`` steps after a new goal the ranks behind see the old goal's plan. Until the first
+plan comes (the followed vessel's node may start later), the node waits without falling
+back, as a vessel that has not joined yet.
 
 Degraded inputs: when the followed state of step ``k`` (or the plan) has not come
 ``pair_timeout`` wall seconds after the own state, the newest one is used if it is at most
-``stale_after`` samples old (a plan shifted by its age, its last entry held); otherwise, or
-when a state is not finite, the node sends the safe command (turn rate 0, acceleration
-towards the formation speed, ``safe_fallback`` set) and logs once until the inputs recover.
+``stale_after`` samples old (a plan may lack at most that many entries, its last one held);
+otherwise, or when a state is not finite, the node sends the safe command (turn rate 0,
+acceleration towards the formation speed, ``safe_fallback`` set) and logs once until the
+inputs recover.
 """
 
 import math
@@ -102,14 +108,18 @@ class VesselController:
         return float(accel), float(turn_rate)
 
     def leader_plan(self, own, goal):
-        """Return the leader's turn commands from this sample on (``mdp.leader_plan``)."""
+        """Return the leader's turn commands from this sample on (``mdp.leader_plan``).
+
+        ``PLAN_HORIZON + PLAN_RELAY`` of them: the ranks behind take later windows of it.
+        """
+        horizon = mdp.PLAN_HORIZON + mdp.PLAN_RELAY
         if self.kind == 'ddpg':
             from usv_policy.rollout import leader_plan
 
-            return leader_plan(self.prepare(LEADER), own, goal, self.limits)
+            return leader_plan(self.prepare(LEADER), own, goal, self.limits, horizon)
         goal = np.asarray(goal)
         return mdp.leader_plan(lambda state: classical.leader_action(state, goal, self.limits),
-                               own, self.limits)
+                               own, self.limits, horizon)
 
     def safe_command(self, role, own):
         """Hold heading; accelerate towards the formation speed within the limits."""
@@ -360,10 +370,12 @@ class PolicyNode(Node):
     def _on_followed_command(self, msg):
         if msg.id != self.follow_id:
             return
-        self.plans[msg.step] = np.array(msg.leader_plan, dtype=float)
+        self.plans[msg.step] = (msg.leader_plan_step, np.array(msg.leader_plan, dtype=float))
         self._plan_seen = True
-        if msg.step in self.own and msg.step > self.answered:
-            self._answer(msg.step)
+        # The command of step k - 1 is the one a follower waits for at step k.
+        pending = [step for step in self.own if step > self.answered]
+        if pending and msg.step >= max(pending) - 1:
+            self._answer(max(pending))
 
     def _wait_for(self, step):
         # Republished states must not restart the wait, or it would never end.
@@ -372,29 +384,42 @@ class PolicyNode(Node):
             self._pair_timer.reset()
 
     def _leader_plan(self, step, timed_out):
-        """``(plan, reason)`` for step ``step``; ``(None, None)``: wait for it."""
-        plan = self.plans.get(step)
-        age = 0
-        if plan is None:
+        """``(received, window, reason)`` for step ``step``; all ``None``: wait for it.
+
+        ``received`` is the ``(origin step, plan)`` this node forwards: the one that came with
+        the followed vessel's command of step ``step - 1``, so that no rank waits for the one
+        ahead to answer first, or of ``step`` where there is none (the first step).
+        ``window`` is its ``plan_horizon`` entries for ``step`` (``mdp.plan_window``).
+        """
+        received = self.plans.get(step - 1) or self.plans.get(step)
+        if received is None:
             if not timed_out:
-                return None, None
+                return None, None, None
             if not self._plan_seen:
                 self.get_logger().info(
                     f'{self.vessel_id} step {step}: waiting for the first leader plan from '
                     f'{self.follow_id} ({graph.command_topic(self.follow_id)})', once=True)
-                return None, None
+                return None, None, None
             newest = max((s for s in self.plans if s < step), default=None)
             if newest is None or step - newest > self.params.values['stale_after']:
-                return None, (f'leader plan from {self.follow_id} is stale (newest: '
-                              f'{"none" if newest is None else f"step {newest}"})')
-            plan, age = self.plans[newest], step - newest
+                return None, None, (f'leader plan from {self.follow_id} is stale (newest: '
+                                    f'{"none" if newest is None else f"step {newest}"})')
+            received = self.plans[newest]
+        origin, plan = received
         horizon = self.controller.plan_horizon
-        if len(plan) != horizon:
-            return None, (f'{self.follow_id} sends a leader plan of {len(plan)} entries, the '
-                          f'model observes {horizon} (does its node run a plan model?)')
-        if not np.isfinite(plan).all():
-            return None, f'leader plan from {self.follow_id} is not finite'
-        return np.concatenate([plan[age:], np.full(age, plan[-1])]), None
+        try:
+            window, missing = mdp.plan_window(plan, origin, step, horizon)
+        except ValueError as error:
+            hint = ' (does its node run a plan model?)' if len(plan) < horizon else ''
+            return None, None, f'{self.follow_id} sends {error}{hint}'
+        if not np.isfinite(window).all():
+            return None, None, f'leader plan from {self.follow_id} is not finite'
+        if missing > self.params.values['stale_after']:
+            return None, None, (
+                f'leader plan from {self.follow_id} (made at step {origin}) lacks {missing} of '
+                f'the {horizon} entries for step {step} (more than stale_after; is this vessel '
+                f'more than {mdp.PLAN_RELAY} ranks behind the leader?)')
+        return received, window, None
 
     def _on_pair_timeout(self):
         self._pair_timer.cancel()
@@ -409,7 +434,7 @@ class PolicyNode(Node):
         own, stamp = self.own[step]
         role = graph.ROLE_NAMES[assignment.role]
         reason = None
-        followed = previous = goal = slot = plan = None
+        followed = previous = goal = slot = plan = received = None
         if not np.isfinite(own).all():
             reason = 'own state is not finite'
         elif self._controller_error:
@@ -440,8 +465,8 @@ class PolicyNode(Node):
                 reason = f'state of {self.follow_id} is not finite'
             slot = (assignment.distance, assignment.angle)
             if reason is None and self.controller.plan_horizon:
-                plan, reason = self._leader_plan(step, timed_out)
-                if plan is None and reason is None:
+                received, plan, reason = self._leader_plan(step, timed_out)
+                if received is None and reason is None:
                     self._wait_for(step)
                     return
         if reason is None:
@@ -449,13 +474,13 @@ class PolicyNode(Node):
                 accel, turn_rate = self.controller.command(role, own, followed, previous, goal,
                                                            slot, plan)
                 if role == LEADER:
-                    plan = self.controller.leader_plan(own, goal)
+                    received = (step, self.controller.leader_plan(own, goal))
             except (ValueError, RuntimeError) as error:
                 reason = f'controller failed: {error}'
         if reason is None and not (math.isfinite(accel) and math.isfinite(turn_rate)):
             reason = 'controller gave a non-finite action'
         if reason is not None:
-            plan = None
+            received = None
             accel, turn_rate = self.controller.safe_command(role, own)
             if self._degraded is None:
                 self.get_logger().warning(
@@ -464,12 +489,15 @@ class PolicyNode(Node):
         elif self._degraded is not None:
             self.get_logger().info(f'{self.vessel_id} step {step}: inputs recovered')
         self._degraded = reason
-        self._publish(step, stamp, accel, turn_rate, reason is not None, plan)
+        self._publish(step, stamp, accel, turn_rate, reason is not None, received)
 
     def _publish(self, step, stamp, accel, turn_rate, safe, plan):
+        """Send the command of ``step``; ``plan``: ``(origin step, entries)`` or ``None``."""
         msg = VesselCommand(id=self.vessel_id, step=step, acceleration=float(accel),
-                            turn_rate=float(turn_rate), safe_fallback=safe,
-                            leader_plan=[] if plan is None else [float(v) for v in plan])
+                            turn_rate=float(turn_rate), safe_fallback=safe)
+        if plan is not None:
+            msg.leader_plan_step = int(plan[0])
+            msg.leader_plan = [float(v) for v in plan[1]]
         msg.header.stamp = stamp
         msg.header.frame_id = 'map'
         self._cmd_pub.publish(msg)
