@@ -58,7 +58,7 @@ class OpenLoopRollout(chain_tuning.ChainRollout):
         """Return the leader actor's action and the followers' next free actions."""
         sample, self.sample = self.sample, self.sample + 1
         return self.with_leader(state, goal, self.accel[sample][None],
-                                self.turn_rate[sample][None])
+                                self.turn_rate[sample][None], leader_plan)
 
 
 def load_models(models, limits):

@@ -313,7 +313,10 @@ class ChainRollout:
         self.followed = torch.as_tensor(topology.followed[topology.follower_index])
         side = topology.side[topology.follower_index]
         self.side = torch.as_tensor(side, dtype=dtype)
-        self.is_left = torch.as_tensor(side == LEFT)[:, None]
+        # Each actor sees only its own side's followers; ``unsort`` restores formation order.
+        self.by_side = {'left': torch.as_tensor(np.flatnonzero(side == LEFT)),
+                        'right': torch.as_tensor(np.flatnonzero(side != LEFT))}
+        self.unsort = torch.argsort(torch.cat([self.by_side['left'], self.by_side['right']]))
         bounds = kinematics.action_bounds(topology.is_leader, limits)
         self.bounds = types.SimpleNamespace(**{
             name: torch.as_tensor(np.minimum(getattr(bounds, name), np.finfo(np.float32).max),
@@ -331,13 +334,20 @@ class ChainRollout:
             own, followed, self.side, distance, angle, self.limits.formation_speed,
             self.layout, previous[:, self.followed], self.limits.sample_time,
             None if leader_plan is None else leader_plan[:, None])
-        action = torch.where(self.is_left, self.followers['left'](observation.float()),
-                             self.followers['right'](observation.float())).to(self.dtype)
-        return self.with_leader(state, goal, action[..., 0], action[..., 1])
+        observation = observation.float()
+        action = torch.cat([self.followers[role](observation[:, rows])
+                            for role, rows in self.by_side.items()], 1)[:, self.unsort]
+        action = action.to(self.dtype)
+        return self.with_leader(state, goal, action[..., 0], action[..., 1], leader_plan)
 
-    def with_leader(self, state, goal, follower_accel, follower_turn_rate):
-        """Prepend the (untrained) leader's action to the followers' ``(K, F)`` actions."""
-        leader_turn = self.leader_turn(state[:, 0], goal)
+    def with_leader(self, state, goal, follower_accel, follower_turn_rate, leader_plan=None):
+        """Prepend the (untrained) leader's action to the followers' ``(K, F)`` actions.
+
+        The leader's turn is its actor's, or the first entry of ``leader_plan``, which is
+        the same value, already computed.
+        """
+        leader_turn = (self.leader_turn(state[:, 0], goal) if leader_plan is None
+                       else leader_plan[:, :1])
         accel = torch.cat([torch.zeros_like(leader_turn), follower_accel], 1)
         return accel, torch.cat([leader_turn, follower_turn_rate], 1)
 
