@@ -164,6 +164,34 @@ def test_a_later_steps_window_of_a_longer_plan_is_that_steps_plan():
         long_plans[0][-1]] * 3
 
 
+def test_the_leader_planner_rolls_one_step_per_sample_and_equals_a_full_roll():
+    limits = kinematics.VesselLimits()
+    bounds = kinematics.action_bounds([True], limits)
+    horizon = mdp.PLAN_HORIZON + mdp.PLAN_RELAY
+    planner = mdp.LeaderPlanner(limits, horizon)
+    calls = []
+
+    def law_to(goal):
+        def turn_rate_of(leader):
+            calls.append(1)
+            return float(classical.leader_action(leader, np.asarray(goal), limits))
+        return turn_rate_of
+
+    leader = np.array([[250.0, 250.0, 5.0, math.pi / 2.0]])
+    goal = (450.0, 50.0)
+    for k in range(30):
+        if k == 20:
+            goal = (50.0, 450.0)    # a new goal: the whole plan is rolled again
+        if k == 25:
+            leader = leader + [[0.5, 0.0, 0.0, 0.0]]    # off the predicted path: the same
+        del calls[:]
+        plan = planner.plan(law_to(goal), leader[0], goal)
+        assert len(calls) == (horizon if k in (0, 20, 25) else 1), k
+        assert plan.tolist() == mdp.leader_plan(law_to(goal), leader[0], limits,
+                                                horizon).tolist(), k
+        leader = kinematics.step(leader, np.zeros(1), plan[:1], bounds, limits.sample_time)
+
+
 def test_plan_window_refuses_a_short_plan_and_one_from_a_later_step():
     with pytest.raises(ValueError, match='a leader plan of 0 entries, the model observes 10'):
         mdp.plan_window([], 4, 4)

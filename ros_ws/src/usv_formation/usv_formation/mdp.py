@@ -220,14 +220,57 @@ def leader_plan(turn_rate_of, leader_state, limits, horizon=PLAN_HORIZON):
     Returns:
         ``(horizon,)`` turn rates (rad/s), each within the leader's bound.
     """
+    return roll_leader(turn_rate_of, leader_state, limits, horizon)[0]
+
+
+def roll_leader(turn_rate_of, leader_state, limits, samples):
+    """Roll the leader's law ``samples`` steps on from ``leader_state`` with eq. (1).
+
+    Returns:
+        ``(turns, states)``: ``(samples,)`` turn rates within the leader's bound and the
+        ``(samples + 1, 4)`` states they lead through, ``leader_state`` first.
+    """
     bounds = action_bounds([True], limits)
-    state = np.asarray(leader_state, dtype=float)[None]
-    plan = np.empty(horizon)
-    for i in range(horizon):
-        plan[i] = np.clip(turn_rate_of(state[0]), -limits.leader_turn_rate_max,
-                          limits.leader_turn_rate_max)
-        state = step(state, np.zeros(1), plan[i:i + 1], bounds, limits.sample_time)
-    return plan
+    states = np.empty((samples + 1, 4))
+    states[0] = leader_state
+    turns = np.empty(samples)
+    for i in range(samples):
+        turns[i] = np.clip(turn_rate_of(states[i]), -limits.leader_turn_rate_max,
+                           limits.leader_turn_rate_max)
+        states[i + 1] = step(states[i:i + 1], np.zeros(1), turns[i:i + 1], bounds,
+                             limits.sample_time)[0]
+    return turns, states
+
+
+class LeaderPlanner:
+    """:func:`leader_plan` sample after sample, rolling only the one new step where it can.
+
+    While the leader is exactly where the previous plan put it one sample on (in simulation
+    it always is: eq. (1) is deterministic) and its law is the same (``key``, e.g. the goal
+    as a tuple), this sample's plan is the previous one shifted by one plus one step rolled
+    at its end: bit for bit what a full roll gives, for one call of the law instead of
+    ``horizon``. Otherwise (a real vessel off its predicted path, a new goal) it rolls the
+    whole plan.
+    """
+
+    def __init__(self, limits, horizon=PLAN_HORIZON):
+        self.limits = limits
+        self.horizon = horizon
+        self._key = self._turns = self._states = None
+
+    def plan(self, turn_rate_of, leader_state, key):
+        """Return :func:`leader_plan` ``(turn_rate_of, leader_state, limits, horizon)``."""
+        leader_state = np.asarray(leader_state, dtype=float)
+        if (self._states is not None and key == self._key
+                and np.array_equal(self._states[1], leader_state)):
+            turn, states = roll_leader(turn_rate_of, self._states[-1], self.limits, 1)
+            self._turns = np.concatenate([self._turns[1:], turn])
+            self._states = np.concatenate([self._states[1:], states[1:]])
+        else:
+            self._turns, self._states = roll_leader(turn_rate_of, leader_state, self.limits,
+                                                    self.horizon)
+        self._key = key
+        return self._turns.copy()
 
 
 def plan_window(plan, origin, step, horizon=PLAN_HORIZON):

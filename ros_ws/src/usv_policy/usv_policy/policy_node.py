@@ -70,6 +70,7 @@ class VesselController:
         self.models_dir = models_dir
         self.limits = limits
         self.follower_layout = None
+        self._planner = mdp.LeaderPlanner(limits, mdp.PLAN_HORIZON + mdp.PLAN_RELAY)
         # Leader plan entries the follower actor observes (0: none).
         self.plan_horizon = 0
         if kind == 'ddpg':
@@ -108,18 +109,23 @@ class VesselController:
         return float(accel), float(turn_rate)
 
     def leader_plan(self, own, goal):
-        """Return the leader's turn commands from this sample on (``mdp.leader_plan``).
+        """Return the leader's turn commands from this sample on (``mdp.LeaderPlanner``).
 
         ``PLAN_HORIZON + PLAN_RELAY`` of them: the ranks behind take later windows of it.
         """
-        horizon = mdp.PLAN_HORIZON + mdp.PLAN_RELAY
         if self.kind == 'ddpg':
-            from usv_policy.rollout import leader_plan
+            from usv_policy.rollout import vessel_command
 
-            return leader_plan(self.prepare(LEADER), own, goal, self.limits, horizon)
-        goal = np.asarray(goal)
-        return mdp.leader_plan(lambda state: classical.leader_action(state, goal, self.limits),
-                               own, self.limits, horizon)
+            actor = self.prepare(LEADER)
+
+            def turn_rate_of(state):
+                return vessel_command(actor, LEADER, state, goal=goal)[1]
+        else:
+            goal_xy = np.asarray(goal)
+
+            def turn_rate_of(state):
+                return classical.leader_action(state, goal_xy, self.limits)
+        return self._planner.plan(turn_rate_of, own, tuple(goal))
 
     def safe_command(self, role, own):
         """Hold heading; accelerate towards the formation speed within the limits."""

@@ -92,10 +92,10 @@ class DdpgController:
         return accel, turn_rate
 
 
-def leader_plan(actor, leader_state, goal, limits, horizon=mdp.PLAN_HORIZON):
-    """Return the leader actor's next ``horizon`` turn commands (``mdp.leader_plan``)."""
-    return mdp.leader_plan(lambda state: vessel_command(actor, LEADER, state, goal=goal)[1],
-                           leader_state, limits, horizon)
+def leader_plan(actor, leader_state, goal, limits):
+    """Return the leader actor's turn commands from this sample on (``mdp.leader_plan``)."""
+    return mdp.leader_plan(
+        lambda state: vessel_command(actor, LEADER, state, goal=goal)[1], leader_state, limits)
 
 
 def run_formation(formation, goal, controller, limits, max_steps, goal_tolerance=5.0):
