@@ -6,7 +6,7 @@ SHELL := /bin/bash
 TESTS ?= tests
 PYTEST_ARGS ?=
 
-.PHONY: setup test run clean distclean
+.PHONY: setup test run train clean distclean
 
 setup:
 	tools/setup.sh
@@ -23,6 +23,12 @@ run: setup
 	source ./activate.sh && ros2 run usv_tools mission \
 	  --formation params/formations/case3.yaml --goal 450,450 --mode lockstep \
 	  --controller ddpg --models models $(MISSION_ARGS)
+
+# The shipped training recipe from scratch: DDPG stages 1 to 3 and chain tuning (stage 4), then
+# the evaluator; about 25 to 30 min on 2 cores. `make train SEED=1 TRAIN_MODELS=models` etc.
+# (see tools/train_all.sh); the shipped actors in models/ stay unless TRAIN_MODELS=models.
+train: setup
+	source ./activate.sh && tools/train_all.sh
 
 # Remove the colcon build, install and log trees (the next setup rebuilds every package).
 clean:

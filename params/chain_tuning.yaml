@@ -1,10 +1,11 @@
 # Configuration of usv_policy.chain_tuning (the ChainTuningConfig dataclass; every field
 # listed). `ros2 run usv_policy chain_tune` reads this file; override a field with
-# `--set key=value`. The whole stage is a DEPARTURE from the paper, run after the three DDPG
-# stages; its evidence is in models/TRAINING.md ("Chain tuning").
+# `--set key=value`. The whole stage is a DEPARTURE from the paper, run after the DDPG
+# training of params/training.yaml (`make train` runs both); its evidence is in
+# models/TRAINING.md ("Stage 4" and the sections after it).
 
 seed: 3
-init_from: output/stage3   # exported actor set of DDPG stage 3 (leader.pt, left.pt, right.pt)
+init_from: output/ddpg     # exported actor set of the DDPG run (leader.pt, left.pt, right.pt)
 export_dir: models
 follower_layout: relative_plan  # widens the source ('relative') by the leader plan; '': keep
 added_input_scale: 10.0    # input gain of the widened inputs (rad/s: 0.07 -> 0.7)
@@ -16,7 +17,7 @@ num_envs: 32               # rollouts per gradient step
 max_steps: 90              # samples per rollout (a copy stops counting where its leader arrives)
 goal_tolerance: 5.0
 area: [0.0, 0.0, 500.0, 500.0]
-slot_fraction: 0.0         # share of rollouts whose followers get random slots ...
+slot_fraction: 0.3         # share of rollouts whose followers get random slots ...
 slot_distance_range: [28.0, 42.0]    # ... distance drawn from, m (DDPG stage 2's range)
 slot_angle_deg_range: [120.0, 155.0]  # ... formation angle drawn from, deg
 start_jitter_fraction: 1.0  # share of rollouts with every follower moved off its start ...
@@ -30,11 +31,11 @@ angle_scale_deg: 2.0
 objective: bar             # each follower's second-half mean errors, squared ('samples': every sample)
 loss_start: 10             # first sample counted by 'samples'
 outlier_cap: 0.0           # > 0: a follower's mean error beyond it counts linearly, not squared
-separation_m: 0.0          # > 0: penalise vessel pairs closer than this, m (0: off)
+separation_m: 12.0         # > 0: penalise vessel pairs closer than this, m (0: off)
 separation_weight: 1.0     # ... weight of that penalty
 
 # Optimiser
-iterations: 600
+iterations: 2400
 lr: 1.0e-4                 # Adam, cosine decay to 0
 grad_clip: 1.0
 state_grad_clip: 1.0       # clip each rollout's state gradient to this norm at every sample (0: off)

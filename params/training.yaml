@@ -6,7 +6,7 @@
 seed: 1
 formation: params/formations/training.yaml  # PAPER: the Table II triangle
 vessels: params/vessels.yaml                       # Table II limits (see that file)
-total_steps: 50000         # batched env steps (x num_envs formations each)
+total_steps: 25000         # batched env steps (x num_envs formations each); chain tuning follows
 
 # Table I (PAPER)
 actor_lr: 1.0e-4
