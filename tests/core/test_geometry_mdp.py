@@ -193,9 +193,9 @@ def test_the_leader_planner_rolls_one_step_per_sample_and_equals_a_full_roll():
 
 
 def test_plan_window_refuses_a_short_plan_and_one_from_a_later_step():
-    with pytest.raises(ValueError, match='a leader plan of 0 entries, the model observes 10'):
+    with pytest.raises(ValueError, match='0 entries, the model observes 10'):
         mdp.plan_window([], 4, 4)
-    with pytest.raises(ValueError, match='from step 5, after step 4'):
+    with pytest.raises(ValueError, match='made at step 5, after step 4'):
         mdp.plan_window(np.zeros(20), 5, 4)
 
 

@@ -99,7 +99,7 @@ def test_a_plan_follower_behind_a_node_without_the_plan_falls_back(launch, watch
     graph.start_policies(['usv1'])
     watcher.spin_until(lambda: watcher.step >= 5, graph)
     usv3 = graph.policies['usv3']
-    usv3.wait_for_line(r'usv1 sends a leader plan of 0 entries, the model observes 10')
+    usv3.wait_for_line(r'leader plan from usv1: 0 entries, the model observes 10')
     counters = watcher.counters()
     assert counters['usv3'].safe_fallback >= 1
     assert counters['usv4'].safe_fallback == 0 and counters['usv1'].safe_fallback == 0

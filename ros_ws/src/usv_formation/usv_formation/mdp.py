@@ -286,11 +286,10 @@ def plan_window(plan, origin, step, horizon=PLAN_HORIZON):
     """
     plan = np.asarray(plan, dtype=float)
     if plan.shape[-1] < horizon:
-        raise ValueError(f'a leader plan of {plan.shape[-1]} entries, the model observes '
-                         f'{horizon}')
+        raise ValueError(f'{plan.shape[-1]} entries, the model observes {horizon}')
     offset = step - origin
     if offset < 0:
-        raise ValueError(f'a leader plan from step {origin}, after step {step}')
+        raise ValueError(f'made at step {origin}, after step {step}')
     window = plan[..., offset:offset + horizon]
     missing = horizon - window.shape[-1]
     if missing:

@@ -392,39 +392,21 @@ class PolicyNode(Node):
     def _leader_plan(self, step, timed_out):
         """``(received, window, reason)`` for step ``step``; all ``None``: wait for it.
 
-        ``received`` is the ``(origin step, plan)`` this node forwards: the one that came with
-        the followed vessel's command of step ``step - 1``, so that no rank waits for the one
-        ahead to answer first, or of ``step`` where there is none (the first step).
-        ``window`` is its ``plan_horizon`` entries for ``step`` (``mdp.plan_window``).
+        ``received`` is the ``(origin step, plan)`` this node forwards and ``window`` its
+        ``plan_horizon`` entries for ``step`` (``rollout.followed_plan``).
         """
-        received = self.plans.get(step - 1) or self.plans.get(step)
-        if received is None:
-            if not timed_out:
-                return None, None, None
-            if not self._plan_seen:
-                self.get_logger().info(
-                    f'{self.vessel_id} step {step}: waiting for the first leader plan from '
-                    f'{self.follow_id} ({graph.command_topic(self.follow_id)})', once=True)
-                return None, None, None
-            newest = max((s for s in self.plans if s < step), default=None)
-            if newest is None or step - newest > self.params.values['stale_after']:
-                return None, None, (f'leader plan from {self.follow_id} is stale (newest: '
-                                    f'{"none" if newest is None else f"step {newest}"})')
-            received = self.plans[newest]
-        origin, plan = received
-        horizon = self.controller.plan_horizon
+        if timed_out and not self._plan_seen:
+            self.get_logger().info(
+                f'{self.vessel_id} step {step}: waiting for the first leader plan from '
+                f'{self.follow_id} ({graph.command_topic(self.follow_id)})', once=True)
+            return None, None, None
+        from usv_policy.rollout import followed_plan
+
         try:
-            window, missing = mdp.plan_window(plan, origin, step, horizon)
+            received, window = followed_plan(self.plans, step, self.controller.plan_horizon,
+                                             self.params.values['stale_after'], timed_out)
         except ValueError as error:
-            hint = ' (does its node run a plan model?)' if len(plan) < horizon else ''
-            return None, None, f'{self.follow_id} sends {error}{hint}'
-        if not np.isfinite(window).all():
-            return None, None, f'leader plan from {self.follow_id} is not finite'
-        if missing > self.params.values['stale_after']:
-            return None, None, (
-                f'leader plan from {self.follow_id} (made at step {origin}) lacks {missing} of '
-                f'the {horizon} entries for step {step} (more than stale_after; is this vessel '
-                f'more than {mdp.PLAN_RELAY} ranks behind the leader?)')
+            return None, None, f'leader plan from {self.follow_id}: {error}'
         return received, window, None
 
     def _on_pair_timeout(self):

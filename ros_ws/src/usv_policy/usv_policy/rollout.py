@@ -98,6 +98,48 @@ def leader_plan(actor, leader_state, goal, limits):
         lambda state: vessel_command(actor, LEADER, state, goal=goal)[1], leader_state, limits)
 
 
+def followed_plan(plans, step, horizon, stale_after, older=False):
+    """Return the leader plan a follower observes at ``step``, from its followed vessel.
+
+    ``plans`` maps the step of each command received from the followed vessel to the
+    ``(origin step, entries)`` of the plan it carried. The command of step ``step - 1`` is the
+    one to use, so that no rank waits for the rank ahead to answer first (that of ``step``
+    at the first step, where there is none); with ``older`` (the wait for it timed out) the
+    newest earlier one, if at most ``stale_after`` steps older than ``step - 1``.
+
+    Returns:
+        ``(received, window)``: the ``(origin, entries)`` to forward and the ``horizon``
+        entries for ``step`` (:func:`usv_formation.mdp.plan_window`); ``(None, None)`` while
+        there is no command to use yet.
+
+    Raises:
+        ValueError: the plan is stale, too short, not finite, or lacks more than
+            ``stale_after`` entries for ``step``; the message says which.
+    """
+    received = plans.get(step - 1) or plans.get(step)
+    if received is None:
+        if not older:
+            return None, None
+        newest = max((s for s in plans if s < step), default=None)
+        if newest is None or step - 1 - newest > stale_after:
+            raise ValueError(f'stale (newest: {"none" if newest is None else f"step {newest}"})')
+        received = plans[newest]
+    origin, entries = received
+    hint = ' (does its node run a plan model?)' if len(entries) < horizon else ''
+    try:
+        window, missing = mdp.plan_window(entries, origin, step, horizon)
+    except ValueError as error:
+        raise ValueError(f'{error}{hint}') from None
+    if not np.isfinite(window).all():
+        raise ValueError('not finite')
+    if missing > stale_after:
+        raise ValueError(
+            f'made at step {origin}, it lacks {missing} of the {horizon} entries for step '
+            f'{step}, more than stale_after (is this vessel more than {mdp.PLAN_RELAY} ranks '
+            'behind the leader?)')
+    return received, window
+
+
 def run_formation(formation, goal, controller, limits, max_steps, goal_tolerance=5.0):
     """Run one formation to ``goal``; return the states ``(S + 1, N, 4)``, start first."""
     bounds = kinematics.action_bounds([v.role == LEADER for v in formation.vessels], limits)

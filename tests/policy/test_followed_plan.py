@@ -1,0 +1,56 @@
+"""Which leader plan a follower observes at a step, from the commands of the vessel ahead."""
+
+import numpy as np
+import pytest
+from usv_formation import mdp
+from usv_policy.rollout import followed_plan
+
+HORIZON = mdp.PLAN_HORIZON
+LENGTH = mdp.PLAN_HORIZON + mdp.PLAN_RELAY
+PLAN = np.arange(LENGTH, dtype=float) / 100.0
+
+
+def test_the_command_of_the_step_before_is_used_and_forwarded():
+    # The vessel ahead answered step 6 with the leader's plan of step 5 (it is rank 1).
+    plans = {6: (5, PLAN), 7: (6, PLAN + 1.0)}
+    received, window = followed_plan(plans, 7, HORIZON, stale_after=1)
+    assert received[0] == 5 and received[1] is PLAN
+    assert window.tolist() == PLAN[2:2 + HORIZON].tolist()
+
+
+def test_the_first_step_uses_the_command_of_that_step():
+    received, window = followed_plan({0: (0, PLAN)}, 0, HORIZON, stale_after=1)
+    assert received == (0, PLAN) and window.tolist() == PLAN[:HORIZON].tolist()
+
+
+def test_without_a_command_of_this_step_or_the_one_before_it_waits_until_timed_out():
+    plans = {3: (3, PLAN)}
+    assert followed_plan(plans, 5, HORIZON, stale_after=1) == (None, None)
+    # Timed out: one step older than the usual command is within stale_after = 1 ...
+    received, window = followed_plan(plans, 5, HORIZON, stale_after=1, older=True)
+    assert received[0] == 3 and window.tolist() == PLAN[2:2 + HORIZON].tolist()
+    # ... two steps older is not.
+    with pytest.raises(ValueError, match=r'stale \(newest: step 3\)'):
+        followed_plan(plans, 6, HORIZON, stale_after=1, older=True)
+    with pytest.raises(ValueError, match=r'stale \(newest: none\)'):
+        followed_plan({}, 6, HORIZON, stale_after=1, older=True)
+
+
+def test_an_unusable_plan_is_refused_with_the_reason():
+    with pytest.raises(ValueError, match=r'0 entries, the model observes 10 \(does its node'):
+        followed_plan({4: (4, np.zeros(0))}, 5, HORIZON, stale_after=1)
+    with pytest.raises(ValueError, match='not finite'):
+        followed_plan({4: (4, np.full(LENGTH, np.nan))}, 5, HORIZON, stale_after=1)
+    with pytest.raises(ValueError, match='made at step 9, after step 5'):
+        followed_plan({4: (9, PLAN)}, 5, HORIZON, stale_after=1)
+
+
+def test_a_chain_deeper_than_the_relay_holds_a_few_entries_then_falls_back():
+    # Rank PLAN_RELAY + 1 uses the leader's plan of PLAN_RELAY + 1 steps before: one entry
+    # short, held; one rank deeper lacks two, more than stale_after = 1.
+    step = 30
+    origin = step - (mdp.PLAN_RELAY + 1)
+    _, window = followed_plan({step - 1: (origin, PLAN)}, step, HORIZON, 1)
+    assert window.tolist() == PLAN[mdp.PLAN_RELAY + 1:].tolist() + [PLAN[-1]]
+    with pytest.raises(ValueError, match=r'lacks 2 of the 10 entries for step 30'):
+        followed_plan({step - 1: (origin - 1, PLAN)}, step, HORIZON, 1)
