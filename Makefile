@@ -24,9 +24,9 @@ run: setup
 	  --formation params/formations/case3.yaml --goal 450,450 --mode lockstep \
 	  --controller ddpg --models models $(MISSION_ARGS)
 
-# The shipped training recipe from scratch: DDPG stages 1 to 3 and chain tuning (stage 4), then
-# the evaluator; about 25 to 30 min on 2 cores. `make train SEED=1 TRAIN_MODELS=models` etc.
-# (see tools/train_all.sh); the shipped actors in models/ stay unless TRAIN_MODELS=models.
+# The shipped training recipe from scratch: DDPG on the Table II triangle, chain tuning of its
+# followers, then the evaluator (models/TRAINING.md has the wall time). `make train SEED=1`
+# etc. (see tools/train_all.sh); models/ is replaced only with TRAIN_MODELS=models.
 train: setup
 	source ./activate.sh && tools/train_all.sh
 
