@@ -114,12 +114,9 @@ class VesselController:
         ``PLAN_HORIZON + PLAN_RELAY`` of them: the ranks behind take later windows of it.
         """
         if self.kind == 'ddpg':
-            from usv_policy.rollout import vessel_command
+            from usv_policy.rollout import leader_law
 
-            actor = self.prepare(LEADER)
-
-            def turn_rate_of(state):
-                return vessel_command(actor, LEADER, state, goal=goal)[1]
+            turn_rate_of = leader_law(self.prepare(LEADER), goal)
         else:
             goal_xy = np.asarray(goal)
 

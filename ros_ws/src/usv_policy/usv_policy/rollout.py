@@ -65,6 +65,7 @@ class DdpgController:
         self.follower_layout = follower_layout
         self.plan_horizon = mdp.follower_layout(follower_layout).plan_horizon
         self.actors = load_actors(models_dir, follower_layout, limits)
+        self._planner = mdp.LeaderPlanner(limits)
         self._followed = [None if v.role == LEADER else formation.index(v.follow)
                           for v in formation.vessels]
 
@@ -80,7 +81,8 @@ class DdpgController:
         accel, turn_rate = np.zeros(count), np.zeros(count)
         plan = None
         if self.plan_horizon:
-            plan = leader_plan(self.actors[LEADER], state[0], goal, self.limits)
+            plan = self._planner.plan(leader_law(self.actors[LEADER], goal), state[0],
+                                      tuple(goal))
         for i, vessel in enumerate(self.formation.vessels):
             m = self._followed[i]
             followed = None if m is None else state[m]
@@ -92,10 +94,11 @@ class DdpgController:
         return accel, turn_rate
 
 
-def leader_plan(actor, leader_state, goal, limits):
-    """Return the leader actor's turn commands from this sample on (``mdp.leader_plan``)."""
-    return mdp.leader_plan(
-        lambda state: vessel_command(actor, LEADER, state, goal=goal)[1], leader_state, limits)
+def leader_law(actor, goal):
+    """Return the leader actor's law towards ``goal``: ``turn_rate_of(state) -> rad/s``."""
+    def turn_rate_of(state):
+        return vessel_command(actor, LEADER, state, goal=goal)[1]
+    return turn_rate_of
 
 
 def followed_plan(plans, step, horizon, stale_after, older=False):
