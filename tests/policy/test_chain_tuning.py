@@ -165,6 +165,44 @@ def test_a_plan_layout_rollout_is_the_evaluators_run(tmp_path, relative_models):
     assert np.abs(expected[-1, 1:] - unplanned[-1, 1:]).max() > 1.0
 
 
+def training_batch(config, num_envs, seed):
+    """Return ``config``'s training formation and one batch of its episodes."""
+    formation = load_formation(os.path.join(ROOT, config.formation))
+    envs = chain_tuning.TrainingFormation(
+        chain_tuning.episode_options(dataclasses.replace(config, num_envs=num_envs),
+                                     'relative'),
+        formation, LIMITS, np.random.default_rng(seed))
+    return formation, chain_tuning.draw_episodes(envs)
+
+
+def test_a_batch_rolls_every_copy_as_alone_while_it_counts():
+    # Copies stop being stepped where their leaders arrive, at different samples: the rows
+    # still stepped must stay each copy's own, and a stopped copy must keep its state. (The
+    # actors compute in float32, whose rounding depends a little on the batch's size.)
+    config = chain_tuning.ChainTuningConfig(max_steps=60)
+    formation, (state, distance, angle, goal) = training_batch(config, 6, 7)
+    goal[:3] = state[:3, 0, :2] + torch.tensor([[60.0, 0.0], [0.0, 120.0], [-90.0, -90.0]])
+    rollout = shipped_rollout(formation, torch.float64)
+    batch = [t.double() for t in (state, distance, angle, goal)]
+    with torch.no_grad():
+        states, active = rollout.run(*batch, config.max_steps, config.goal_tolerance)
+        lengths = active.sum(0).long()
+        assert len(set(lengths.tolist())) >= 3 and int(lengths.min()) < config.max_steps
+        for copy in range(len(goal)):
+            alone, alone_active = rollout.run(*(t[copy:copy + 1] for t in batch),
+                                              config.max_steps, config.goal_tolerance)
+            counted = int(lengths[copy])
+            assert int(alone_active.sum()) == counted
+            np.testing.assert_allclose(states[:counted, copy].numpy(),
+                                       alone[:counted, 0].numpy(), rtol=0, atol=1e-4)
+            if counted <= config.max_steps:
+                # One sample past the last counted one, the copy stops moving.
+                assert not torch.equal(states[counted, copy], states[counted - 1, copy])
+                assert torch.equal(states[counted:, copy],
+                                   states[counted:counted + 1, copy].expand_as(
+                                       states[counted:, copy]))
+
+
 def test_a_layout_that_does_not_extend_the_source_is_refused(relative_models):
     source = load_actor(relative_models, 'left', 'relative', LIMITS)
     with pytest.raises(ValueError, match="cannot be widened to 'paper'"):
@@ -173,11 +211,7 @@ def test_a_layout_that_does_not_extend_the_source_is_refused(relative_models):
 
 def test_the_state_gradient_clip_bounds_what_flows_back_through_time():
     config = chain_tuning.ChainTuningConfig(max_steps=30)
-    formation = load_formation(os.path.join(ROOT, config.formation))
-    envs = chain_tuning.TrainingFormation(
-        chain_tuning.episode_options(dataclasses.replace(config, num_envs=4), 'relative'),
-        formation, LIMITS, np.random.default_rng(4))
-    batch = chain_tuning.draw_episodes(envs)
+    formation, batch = training_batch(config, 4, 4)
 
     def gradient(clip):
         rollout = shipped_rollout(formation, torch.float32)
@@ -193,13 +227,8 @@ def test_the_state_gradient_clip_bounds_what_flows_back_through_time():
 
 def test_gradient_steps_lower_the_loss_of_a_batch():
     config = chain_tuning.ChainTuningConfig(max_steps=30, loss_start=5)
-    formation = load_formation(os.path.join(ROOT, config.formation))
+    formation, batch = training_batch(config, 8, 4)
     rollout = shipped_rollout(formation, torch.float32)
-    envs = chain_tuning.TrainingFormation(
-        chain_tuning.episode_options(dataclasses.replace(config, num_envs=8), 'relative'),
-        formation, LIMITS,
-        np.random.default_rng(4))
-    batch = chain_tuning.draw_episodes(envs)
     parameters = [p for module in rollout.followers.values() for p in module.parameters()]
     optimizer = torch.optim.Adam(parameters, lr=1e-4)
     losses = []
