@@ -24,6 +24,8 @@ start_jitter_fraction: 1.0  # share of rollouts with every follower moved off it
 start_jitter_m: 10.0        # ... uniformly within this radius, m
 start_heading_jitter_deg: 15.0  # ... and heading
 start_speed_jitter: 0.0     # ... and speed, m/s
+far_start_fraction: 0.0     # share of those rollouts with all three jitters scaled ...
+far_start_scale: 1.0        # ... by this factor
 
 # Objective: the bar's errors in units of the bar (1 m, 2 deg)
 distance_scale_m: 1.0

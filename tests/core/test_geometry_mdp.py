@@ -220,3 +220,20 @@ def test_wrap_angle_is_idempotent(angle):
 def test_wrap_angle_maps_minus_pi_to_plus_pi():
     assert wrap_angle(-math.pi) == math.pi
     assert wrap_angle(np.array([-math.pi, 3 * math.pi]))[0] == math.pi
+
+
+def test_relative_plan_slot_layout_appends_the_followers_own_slot():
+    pose = POSES[2]
+    args = (pose['follower'], pose['leader'], pose['side'], pose['d'], pose['theta'], 5.0)
+    plan = np.linspace(-0.07, 0.07, mdp.PLAN_HORIZON)
+    observation = mdp.follower_observation(*args, 'relative_plan_slot', None, 1.0, plan)
+    planned = mdp.follower_observation(*args, 'relative_plan', None, 1.0, plan)
+    assert len(observation) == mdp.follower_layout('relative_plan_slot').size
+    assert observation[:-2].tolist() == planned.tolist()
+    assert observation[-2:].tolist() == [pose['d'], pose['theta']]
+    # Vectorised over vessels, each follower observes its own slot.
+    states = np.stack([pose['follower']] * 2)
+    both = mdp.follower_observation(states, np.stack([pose['leader']] * 2), pose['side'],
+                                    np.array([30.0, 40.0]), np.array([2.5, 2.8]), 5.0,
+                                    'relative_plan_slot', None, 1.0, np.stack([plan] * 2))
+    assert both[:, -2:].tolist() == [[30.0, 2.5], [40.0, 2.8]]

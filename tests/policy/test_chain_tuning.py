@@ -7,6 +7,7 @@ a short run descends, exports loadable actors and resumes exactly.
 import dataclasses
 import filecmp
 import json
+import math
 import os
 
 import numpy as np
@@ -163,6 +164,20 @@ def test_a_plan_layout_rollout_is_the_evaluators_run(tmp_path, relative_models):
     unplanned = run_formation(formation, goal, DdpgController(
         formation, LIMITS, relative_models, 'relative'), LIMITS, 300)
     assert np.abs(expected[-1, 1:] - unplanned[-1, 1:]).max() > 1.0
+
+
+def test_widened_slot_inputs_start_silent_at_order_one_gains(relative_models):
+    source = load_actor(relative_models, 'left', 'relative', LIMITS)
+    widened = chain_tuning.trainable_actor(source, 'relative_plan_slot', 10.0)
+    added = widened.obs_scale[7:].tolist()
+    assert added[:mdp.PLAN_HORIZON] == [10.0] * mdp.PLAN_HORIZON
+    assert added[mdp.PLAN_HORIZON:] == pytest.approx([1 / 30.0, 1 / math.pi])
+    observation = torch.randn(5, 7)
+    inputs = torch.cat([observation, torch.randn(5, mdp.PLAN_HORIZON) * 0.05,
+                        torch.tensor([[35.0, 2.6]]).expand(5, 2)], 1)
+    with torch.no_grad():
+        np.testing.assert_array_equal(widened(inputs).numpy(),
+                                      source.module(observation).numpy())
 
 
 def training_batch(config, num_envs, seed):

@@ -72,6 +72,30 @@ def test_slot_option_draws_new_slots_that_the_rewards_use():
     assert paper[~changed].all() and not paper[changed].all(axis=1).any()
 
 
+def test_far_starts_move_a_share_of_the_jittered_followers_further():
+    from usv_formation.formation import load_formation
+
+    base = ['num_envs=400', 'start_jitter_fraction=1.0', 'start_jitter_m=10.0',
+            'start_heading_jitter_deg=15.0']
+    formation = load_formation(os.path.join(ROOT, 'params', 'formations', 'case1.yaml'))
+    start = formation.initial_state()
+    offset, heading = {}, {}
+    for far in ('0.0', '0.25'):
+        config = train.TrainConfig.from_yaml(None, base + [f'far_start_fraction={far}',
+                                                           'far_start_scale=3.0'])
+        envs = train.TrainingFormation(config, formation, LIMITS, np.random.default_rng(5))
+        envs.reset()
+        moved = envs.env.state[:, envs.followers] - start[envs.followers]
+        offset[far] = np.hypot(moved[..., 0], moved[..., 1]).max(axis=1)
+        heading[far] = np.degrees(np.abs(moved[..., 3]).max(axis=1))
+    assert offset['0.0'].max() <= 10.0 and heading['0.0'].max() <= 15.0
+    assert offset['0.25'].max() <= 30.0 and heading['0.25'].max() <= 45.0
+    # A quarter of the episodes may go three times as far; most of those go past the near
+    # radius and heading, and the others keep to them.
+    assert 0.18 < (offset['0.25'] > 10.0).mean() < 0.32
+    assert 0.18 < (heading['0.25'] > 15.0).mean() < 0.32
+
+
 def test_team_weight_credits_a_follower_with_the_rewards_of_its_followers():
     from usv_formation.formation import load_formation
 

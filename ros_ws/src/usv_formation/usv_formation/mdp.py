@@ -13,9 +13,13 @@ slot ``d`` metres behind a vessel turning at ``w`` moves sideways at about ``d *
 ``'relative_plan'`` adds instead the leader's next :data:`PLAN_HORIZON` turn commands
 (:func:`leader_plan`): a follower two ranks down sees a leader turn only once the vessel it
 follows has reacted to it, and the leader's law depends on its own state and goal only, so
-its coming commands are known exactly. A model's metadata records the layout it was trained
-on and the policy refuses a model whose layout does not match the observation it would be
-fed.
+its coming commands are known exactly. ``'relative_plan_slot'`` adds to that the follower's
+own required distance and formation angle: one left and one right actor are copied onto
+every slot of a formation (Section 4.4), and how far a slot moves when the vessel ahead
+turns, and in which direction, depends on that slot (``d * w``, across the bearing), which
+a follower cannot infer from its errors, normalised by ``d``. A model's metadata records
+the layout it was trained on and the policy refuses a model whose layout does not match the
+observation it would be fed.
 """
 
 from dataclasses import dataclass
@@ -57,6 +61,11 @@ class ObservationLayout:
         """How many of the leader's coming turn commands enter the observation (0: none)."""
         return sum(name.startswith('leader_plan_') for name in self.fields)
 
+    @property
+    def observes_slot(self):
+        """Whether the follower's required distance and formation angle are observed."""
+        return 'required_distance_m' in self.fields
+
     def as_dict(self):
         """Plain-data form for model metadata."""
         return {'name': self.name, 'version': self.version, 'fields': list(self.fields),
@@ -92,6 +101,11 @@ FOLLOWER_LAYOUTS['relative_plan'] = ObservationLayout(
     'relative_plan', 1, FOLLOWER_LAYOUTS['relative'].fields + tuple(
         # The leader's turn command of sample k + i (rad/s), i = 0 .. PLAN_HORIZON - 1.
         f'leader_plan_turn_rate_{i}_rad_s' for i in range(PLAN_HORIZON)))
+FOLLOWER_LAYOUTS['relative_plan_slot'] = ObservationLayout(
+    'relative_plan_slot', 1, FOLLOWER_LAYOUTS['relative_plan'].fields + (
+        'required_distance_m',          # d_req
+        'required_angle_rad',           # theta_req
+    ))
 
 
 def follower_layout(name):
@@ -199,6 +213,8 @@ def follower_observation(state_n, state_m, side, distance_req, angle_req, format
                            / sample_time)
     if layout.plan_horizon:
         columns += list(np.moveaxis(leader_plan, -1, 0))
+    if layout.observes_slot:
+        columns += [np.asarray(distance_req, dtype=float), np.asarray(angle_req, dtype=float)]
     shapes = {np.shape(column) for column in columns}
     if len(shapes) > 1:
         # Broadcasting costs more than the whole observation of one vessel (a policy node's

@@ -59,7 +59,8 @@ class ChainTuningConfig:
         follower_layout: the tuned followers' observation layout; ``''`` keeps the source's.
             A layout whose fields extend the source's (``'relative'`` ->
             ``'relative_plan'``) widens the actors' first layer with zero weights
-            (:func:`trainable_actor`), the added inputs scaled by ``added_input_scale``.
+            (:func:`trainable_actor`), the added inputs scaled by ``added_input_scale``
+            (the slot's distance and angle by :data:`SLOT_INPUT_SCALES` instead).
 
     Episodes (the names and meanings of :class:`usv_policy.train.TrainConfig`'s fields):
         formation, vessels: the formation rolled out and the vessel limits.
@@ -72,6 +73,8 @@ class ChainTuningConfig:
         start_jitter_fraction, start_jitter_m, start_heading_jitter_deg,
             start_speed_jitter: a fraction of the episodes moves every follower's start
             within this radius, heading and speed.
+        far_start_fraction, far_start_scale: a fraction of those episodes multiplies all
+            three by ``far_start_scale``.
 
     Objective and optimiser:
         distance_scale_m, angle_scale_deg: the bar's two errors are counted in these units
@@ -132,6 +135,8 @@ class ChainTuningConfig:
     start_jitter_m: float = 10.0
     start_heading_jitter_deg: float = 15.0
     start_speed_jitter: float = 0.0
+    far_start_fraction: float = 0.0
+    far_start_scale: float = 1.0
     distance_scale_m: float = 1.0
     angle_scale_deg: float = 2.0
     objective: str = 'bar'
@@ -172,6 +177,8 @@ class ChainTuningConfig:
             ('angle_scale_deg', self.angle_scale_deg > 0.0, '> 0'),
             ('slot_fraction', 0.0 <= self.slot_fraction <= 1.0, 'in [0, 1]'),
             ('start_jitter_fraction', 0.0 <= self.start_jitter_fraction <= 1.0, 'in [0, 1]'),
+            ('far_start_fraction', 0.0 <= self.far_start_fraction <= 1.0, 'in [0, 1]'),
+            ('far_start_scale', self.far_start_scale >= 1.0, '>= 1'),
             ('checkpoint_every', self.checkpoint_every >= 1, '>= 1'),
             ('threads', self.threads >= 1, '>= 1'),
             ('separation_m', self.separation_m >= 0.0, '>= 0'),
@@ -248,19 +255,27 @@ def follower_observation(state_n, state_m, side, distance_req, angle_req, format
     if layout.uses_previous:
         columns.append(wrap_angle(heading_m - state_m_previous[..., kinematics.HEADING])
                        / sample_time)
-    observation = torch.stack(columns, dim=-1)
-    if not layout.plan_horizon:
-        return observation
-    plan = leader_plan.to(observation.dtype)
-    return torch.cat([observation, plan.expand(*observation.shape[:-1], plan.shape[-1])], -1)
+    if layout.plan_horizon:
+        plan = leader_plan.to(distance_error.dtype)
+        columns += list(plan.expand(*distance_error.shape, plan.shape[-1]).unbind(-1))
+    if layout.observes_slot:
+        columns += [torch.as_tensor(distance_req, dtype=distance_error.dtype),
+                    torch.as_tensor(angle_req, dtype=distance_error.dtype)]
+    return torch.stack(torch.broadcast_tensors(*columns), dim=-1)
+
+
+# Input gains of a widened actor's slot fields: metres and radians to order one, where the
+# turn rates of the plan (0.07 rad/s at the leader's limit) take ``added_input_scale``.
+SLOT_INPUT_SCALES = {'required_distance_m': 1.0 / 30.0, 'required_angle_rad': 1.0 / math.pi}
 
 
 def trainable_actor(actor, layout=None, added_input_scale=1.0):
     """Return an eager, trainable :class:`ExportedActor` equal to a loaded actor's module.
 
     With ``layout`` (a name) whose fields extend the actor's, the first layer is widened by
-    zero weights for the added inputs, scaled by ``added_input_scale``: the module computes
-    what the source did until training moves those weights.
+    zero weights for the added inputs, scaled by ``added_input_scale`` (the slot fields by
+    :data:`SLOT_INPUT_SCALES`): the module computes what the source did until training moves
+    those weights.
 
     Raises:
         ValueError: ``layout`` does not start with the actor's fields.
@@ -277,8 +292,8 @@ def trainable_actor(actor, layout=None, added_input_scale=1.0):
         state = dict(state)
         state['net.0.weight'] = torch.cat(
             [weight, weight.new_zeros(weight.shape[0], len(fields) - old)], dim=1)
-        state['obs_scale'] = torch.cat([state['obs_scale'], state['obs_scale'].new_full(
-            (len(fields) - old,), added_input_scale)])
+        state['obs_scale'] = torch.cat([state['obs_scale'], state['obs_scale'].new_tensor(
+            [SLOT_INPUT_SCALES.get(name, added_input_scale) for name in fields[old:]])])
     module = ExportedActor.from_state_dict(
         state, actor.layout.fields.index(feedforward) if feedforward else -1)
     module.train()

@@ -115,6 +115,10 @@ class TrainConfig:
             ``start_jitter_fraction`` of the episodes starts with each follower moved
             uniformly within this radius / heading / speed of its Table II start
             (paper: 0, always the Table II start).
+        far_start_fraction, far_start_scale: a fraction ``far_start_fraction`` of those
+            episodes multiplies all three by ``far_start_scale`` (paper: 0), so that a few
+            rollouts start far from the shape (followers crossing each other's paths to
+            their slots) while most start near it, as a formation mostly flies.
         slot_fraction, slot_distance_range, slot_angle_deg_range: a fraction
             ``slot_fraction`` of the episodes gives each follower a required distance and
             angle drawn uniformly from these ranges instead of the training formation's
@@ -184,6 +188,8 @@ class TrainConfig:
     start_jitter_m: float = 0.0
     start_heading_jitter_deg: float = 0.0
     start_speed_jitter: float = 0.0
+    far_start_fraction: float = 0.0
+    far_start_scale: float = 1.0
     slot_fraction: float = 0.0
     slot_distance_range: list = field(default_factory=lambda: [25.0, 50.0])
     slot_angle_deg_range: list = field(default_factory=lambda: [120.0, 165.0])
@@ -477,14 +483,19 @@ class TrainingFormation:
         if not count or config.start_jitter_m <= 0.0:
             return
         shape = (count, len(self.followers))
-        radius = config.start_jitter_m * np.sqrt(self.rng.random(shape))
+        scale = 1.0
+        if config.far_start_fraction > 0.0:
+            far = self.rng.random((count, 1)) < config.far_start_fraction
+            scale = np.where(far, config.far_start_scale, 1.0)
+        radius = scale * config.start_jitter_m * np.sqrt(self.rng.random(shape))
         direction = self.rng.uniform(-np.pi, np.pi, shape)
         state = self.env.state[chosen][:, self.followers]
         state[..., kinematics.X] += radius * np.cos(direction)
         state[..., kinematics.Y] += radius * np.sin(direction)
-        state[..., kinematics.HEADING] += np.radians(config.start_heading_jitter_deg) \
+        state[..., kinematics.HEADING] += scale * np.radians(config.start_heading_jitter_deg) \
             * self.rng.uniform(-1.0, 1.0, shape)
-        state[..., kinematics.SPEED] += config.start_speed_jitter * self.rng.uniform(-1, 1, shape)
+        state[..., kinematics.SPEED] += scale * config.start_speed_jitter \
+            * self.rng.uniform(-1, 1, shape)
         state[..., kinematics.SPEED] = np.clip(state[..., kinematics.SPEED],
                                                self.bounds.speed_min[self.followers],
                                                self.bounds.speed_max[self.followers])
