@@ -7,8 +7,9 @@
 seed: 3
 init_from: output/ddpg     # exported actor set of the DDPG run (leader.pt, left.pt, right.pt)
 export_dir: models
-follower_layout: relative_plan  # widens the source ('relative') by the leader plan; '': keep
-added_input_scale: 10.0    # input gain of the widened inputs (rad/s: 0.07 -> 0.7)
+follower_layout: relative_plan_slot  # widens the source ('relative') by the leader plan and
+                                    # the follower's own slot; '': keep
+added_input_scale: 10.0    # input gain of the widened plan inputs (rad/s: 0.07 -> 0.7)
 
 # Episodes, drawn by the DDPG trainer's env (the names of TrainConfig's fields)
 formation: params/formations/training_diamond.yaml  # diamond8's chains at the training slots
@@ -18,14 +19,14 @@ max_steps: 90              # samples per rollout (a copy stops counting where it
 goal_tolerance: 5.0
 area: [0.0, 0.0, 500.0, 500.0]
 slot_fraction: 0.3         # share of rollouts whose followers get random slots ...
-slot_distance_range: [28.0, 42.0]    # ... distance drawn from, m (DDPG stage 2's range)
-slot_angle_deg_range: [120.0, 155.0]  # ... formation angle drawn from, deg
+slot_distance_range: [25.0, 45.0]    # ... distance drawn from, m
+slot_angle_deg_range: [120.0, 170.0]  # ... formation angle drawn from, deg
 start_jitter_fraction: 1.0  # share of rollouts with every follower moved off its start ...
 start_jitter_m: 10.0        # ... uniformly within this radius, m
 start_heading_jitter_deg: 15.0  # ... and heading
 start_speed_jitter: 0.0     # ... and speed, m/s
-far_start_fraction: 0.0     # share of those rollouts with all three jitters scaled ...
-far_start_scale: 1.0        # ... by this factor
+far_start_fraction: 0.3     # share of those rollouts with all three jitters scaled ...
+far_start_scale: 3.0        # ... by this factor
 
 # Objective: the bar's errors in units of the bar (1 m, 2 deg)
 distance_scale_m: 1.0

@@ -1,11 +1,11 @@
 """The leader plan travels down the chains: leader -> first rank -> second rank.
 
-Plan actors from a short chain-tuning run of the shipped ones (widened to layout
-'relative_plan' if they lack it; a large learning rate, so that the plan steers them) fly
-case2 in lockstep, one process per vessel: the graph equals the offline evaluator, which
-rolls the leader forward itself at every step, although each rank takes its plan from the
-previous step's commands; every command carries the leader's coming turns. A plan follower
-behind a node that forwards no plan falls back.
+Plan actors from a short chain-tuning run of the shipped ones (widened to the layout of
+params/chain_tuning.yaml if they lack it; a large learning rate, so that the plan steers
+them) fly case2 in lockstep, one process per vessel: the graph equals the offline evaluator,
+which rolls the leader forward itself at every step, although each rank takes its plan from
+the previous step's commands; every command carries the leader's coming turns. A plan
+follower behind a node that forwards no plan falls back.
 """
 
 import math
@@ -33,7 +33,7 @@ def plan_models(tmp_path_factory):
         '--config', str(REPO_ROOT / 'params' / 'chain_tuning.yaml'),
         '--set', f'init_from={MODELS}', '--set', f'export_dir={out / "models"}',
         '--set', f'checkpoint_dir={out / "checkpoints"}', '--set', 'run_name=plan',
-        '--set', 'follower_layout=relative_plan', '--set', 'lr=0.003',
+        '--set', 'lr=0.003',
         '--set', 'num_envs=4', '--set', 'max_steps=20', '--set', 'iterations=3']) == 0
     return out / 'models'
 

@@ -309,15 +309,21 @@ def test_selection_exports_the_followers_of_the_best_validation_score(tmp_path):
             torch.testing.assert_close(tuned[key], source[key], rtol=0, atol=0)
 
 
-def test_a_run_widened_to_the_leader_plan_exports_plan_actors(tmp_path):
-    assert tune(tmp_path, 'plan', '--set', 'follower_layout=relative_plan') == 0
-    actors = load_actors(str(tmp_path / 'plan'), 'relative_plan', LIMITS)
+@pytest.mark.parametrize('layout', ['relative_plan', 'relative_plan_slot'])
+def test_a_run_widened_from_relative_actors_exports_actors_of_the_wider_layout(
+        tmp_path, relative_models, layout):
+    assert tune(tmp_path, 'plan', '--set', f'init_from={relative_models}',
+                '--set', f'follower_layout={layout}') == 0
+    actors = load_actors(str(tmp_path / 'plan'), layout, LIMITS)
+    slot_scales = [1 / 30.0, 1 / math.pi] if layout == 'relative_plan_slot' else []
     for role in chain_tuning.FOLLOWER_ROLES:
         scale = actors[role].module.state_dict()['obs_scale']
-        assert scale.tolist() == [5.0] * 7 + [10.0] * mdp.PLAN_HORIZON
-        assert actors[role].metadata['chain_tuning']['config']['follower_layout'] == (
-            'relative_plan')
-    with pytest.raises(ValueError, match='relative_plan'):
+        assert scale.tolist() == pytest.approx([5.0] * 7 + [10.0] * mdp.PLAN_HORIZON
+                                               + slot_scales)
+        assert actors[role].metadata['chain_tuning']['config']['follower_layout'] == layout
+        assert actors[role].metadata['widened_inputs'] == list(
+            mdp.follower_layout(layout).fields[7:])
+    with pytest.raises(ValueError, match=layout):
         load_actors(str(tmp_path / 'plan'), 'relative', LIMITS)
 
 
