@@ -90,8 +90,8 @@ def test_far_starts_move_a_share_of_the_jittered_followers_further():
         heading[far] = np.degrees(np.abs(moved[..., 3]).max(axis=1))
     assert offset['0.0'].max() <= 10.0 and heading['0.0'].max() <= 15.0
     assert offset['0.25'].max() <= 30.0 and heading['0.25'].max() <= 45.0
-    # A quarter of the episodes may go three times as far; most of those go past the near
-    # radius and heading, and the others keep to them.
+    # A quarter of the episodes may go three times as far, and most of those go past the
+    # near radius and heading.
     assert 0.18 < (offset['0.25'] > 10.0).mean() < 0.32
     assert 0.18 < (heading['0.25'] > 15.0).mean() < 0.32
 
