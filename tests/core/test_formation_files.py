@@ -6,6 +6,7 @@ from _paths import formation_file
 import pytest
 from usv_formation.formation import (CORNER_GOALS, FormationError, load_formation,
                                      parse_formation, VesselSpec)
+from usv_formation.geometry import slot_position
 from usv_formation.kinematics import VesselLimits
 import yaml
 
@@ -240,3 +241,20 @@ def test_slots_beyond_limits_name_the_vessel_and_the_turn():
     assert beyond[0][2] == pytest.approx(10.0, abs=0.05)
     slower = VesselLimits(leader_turn_rate_max=math.radians(3.0))
     assert load_formation(formation_file('echelon4')).slots_beyond_limits(slower) == []
+
+
+@pytest.mark.parametrize('name', ['vee6', 'echelon4', 'arrow7', 'lopsided6', 'echelon_left4'])
+def test_held_out_formations_start_every_follower_nine_to_eleven_metres_off_its_slot(name):
+    formation = load_formation(formation_file(name))
+    topology = formation.topology()
+    slot = {formation.leader.id: (formation.leader.x, formation.leader.y)}
+    for i, spec in enumerate(formation.vessels[1:], start=1):
+        # Each slot is set from the slot of the vessel ahead, all heading as the leader does.
+        slot[spec.id] = slot_position(*slot[spec.follow], formation.leader.heading,
+                                      topology.side[i], spec.distance, spec.angle)
+        assert 9.0 <= math.dist(slot[spec.id], (spec.x, spec.y)) <= 11.0, spec.id
+
+
+@pytest.mark.parametrize('name', ['arrow7', 'lopsided6', 'echelon_left4'])
+def test_fresh_held_out_formations_can_be_held_through_a_long_turn(name):
+    assert load_formation(formation_file(name)).slots_beyond_limits(VesselLimits()) == []
