@@ -58,7 +58,8 @@ widen_inputs: false         # init_from may lack the layout's last inputs (start
 frozen_roles: []           # roles that get no gradient in this run (paper: none)
 export_actor: target       # export the soft-updated (Polyak-averaged) actor (paper: online)
 learning_starts: 1000      # transitions per role before the first update
-hidden_matmul: bfloat16    # 400x300 products in bfloat16 (AMX); parameters stay float32
+hidden_matmul: auto        # 400x300 products in bfloat16 where the CPU has it in hardware
+                           # (AMX, AVX-512 BF16), else float32; parameters stay float32
 
 # Bookkeeping
 run_name: ''               # default seed<seed>-<date>

@@ -149,6 +149,19 @@ def test_angle_weight_scales_the_angle_term_of_the_follower_reward():
                                    - weight * np.abs(step.angle_error))
 
 
+def test_hidden_matmul_auto_takes_bfloat16_only_where_the_cpu_multiplies_it(tmp_path):
+    cpuinfo = tmp_path / 'cpuinfo'
+    cpuinfo.write_text('processor\t: 0\nflags\t\t: fpu avx2 amx_bf16 amx_tile\n')
+    assert train.cpu_flags(str(cpuinfo)) == {'fpu', 'avx2', 'amx_bf16', 'amx_tile'}
+    assert train.cpu_flags(str(tmp_path / 'missing')) == set()
+    assert train.resolve_hidden_matmul('auto', {'avx2', 'amx_bf16'}) == 'bfloat16'
+    assert train.resolve_hidden_matmul('auto', {'avx512f', 'avx512_bf16'}) == 'bfloat16'
+    assert train.resolve_hidden_matmul('auto', {'avx2', 'fma'}) == 'float32'
+    assert train.resolve_hidden_matmul('bfloat16', set()) == 'bfloat16'
+    with pytest.raises(ValueError, match="hidden_matmul must be 'auto'.*'fp16'"):
+        train.resolve_hidden_matmul('fp16', set())
+
+
 def test_smoke_train_exports_working_torchscript(tmp_path):
     out = tmp_path / 'models'
     paths = train.run([
@@ -163,7 +176,11 @@ def test_smoke_train_exports_working_torchscript(tmp_path):
     assert sorted(paths) == ['leader', 'left', 'right']
     assert (tmp_path / 'ck' / 'smoke' / 'latest.pt').is_file()
     with open(out / 'left.json', encoding='utf-8') as stream:
-        layout = json.load(stream)['observation_layout']['name']
+        meta = json.load(stream)
+    layout = meta['observation_layout']['name']
+    # The metadata says which precision the run took, not 'auto'.
+    assert meta['training_config']['hidden_matmul'] == train.resolve_hidden_matmul(
+        'auto', train.cpu_flags())
     actors = load_actors(str(out), layout, LIMITS)
     rng = np.random.default_rng(1)
     for role, actor in actors.items():

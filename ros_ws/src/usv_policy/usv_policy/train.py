@@ -142,8 +142,11 @@ class TrainConfig:
             online actor over about ``1 / tau`` updates, so the update noise of the last
             steps is averaged out).
         learning_starts: transitions per role collected before the first update.
-        hidden_matmul: ``'bfloat16'`` runs the 400 x 300 products in bfloat16 (AMX on
-            this CPU), parameters and the other layers stay float32 (paper: float32).
+        hidden_matmul: ``'bfloat16'`` runs the 400 x 300 products in bfloat16,
+            parameters and the other layers stay float32 (paper: float32); ``'auto'``
+            takes bfloat16 on a CPU that multiplies it in hardware (AMX or AVX-512 BF16)
+            and float32 elsewhere, where bfloat16 is emulated and an update costs 9 times
+            as much (:func:`resolve_hidden_matmul`). The run's config records the choice.
 
     Bookkeeping:
         seed, total_steps (batched env steps), run_name, checkpoint_dir,
@@ -423,6 +426,41 @@ class OrnsteinUhlenbeck:
     def reset(self, mask):
         """Zero the processes selected by the boolean ``mask`` over the leading axis."""
         self.value[mask] = 0.0
+
+
+# CPU flags of hardware bfloat16 matrix products; without them torch emulates bfloat16.
+NATIVE_BFLOAT16_FLAGS = ('amx_bf16', 'avx512_bf16')
+HIDDEN_DTYPES = {'float32': None, 'bfloat16': torch.bfloat16}
+
+
+def cpu_flags(path='/proc/cpuinfo'):
+    """Return the CPU's feature flags as Linux lists them (empty where it does not)."""
+    try:
+        with open(path, encoding='utf-8') as stream:
+            for line in stream:
+                if line.startswith('flags'):
+                    return set(line.partition(':')[2].split())
+    except OSError:
+        pass
+    return set()
+
+
+def resolve_hidden_matmul(value, flags):
+    """Return the precision ``'float32'`` or ``'bfloat16'`` that option ``value`` asks for.
+
+    ``'auto'`` is bfloat16 where ``flags`` (:func:`cpu_flags`) hold one of
+    :data:`NATIVE_BFLOAT16_FLAGS`, else float32: emulated, a bfloat16 product of 128 x 400
+    by 400 x 300 takes 32 ms against 1.5 ms in float32 (AMD EPYC with AVX2, session 17).
+
+    Raises:
+        ValueError: ``value`` is none of ``'auto'``, ``'float32'``, ``'bfloat16'``.
+    """
+    if value == 'auto':
+        return 'bfloat16' if set(NATIVE_BFLOAT16_FLAGS) & set(flags) else 'float32'
+    if value not in HIDDEN_DTYPES:
+        raise ValueError(f"option hidden_matmul must be 'auto', 'float32' or 'bfloat16', "
+                         f'got {value!r}')
+    return value
 
 
 def seed_everything(seed):
@@ -711,6 +749,10 @@ def run(argv=None):
             setattr(config, key, yaml.safe_load(text))
     else:
         config = TrainConfig.from_yaml(args.config, overrides)
+        requested = config.hidden_matmul
+        config.hidden_matmul = resolve_hidden_matmul(requested, cpu_flags())
+        if requested != config.hidden_matmul:
+            print(f'hidden_matmul {requested}: {config.hidden_matmul} on this CPU', flush=True)
     if not config.run_name:
         config.run_name = f'seed{config.seed}-{time.strftime("%Y%m%d-%H%M%S")}'
     torch.set_num_threads(config.threads)
@@ -730,7 +772,7 @@ def run(argv=None):
     mask = (scale > 0).float()[:, None, :]
 
     # Agents: one actor-critic (and target pair) per role, stacked along the role axis.
-    hidden_dtype = {'float32': None, 'bfloat16': torch.bfloat16}[config.hidden_matmul]
+    hidden_dtype = HIDDEN_DTYPES[config.hidden_matmul]
     actor = Actor(obs_size, config.hidden, mask, hidden_dtype)
     critic = Critic(obs_size, config.hidden, hidden_dtype)
     actor_target = Actor(obs_size, config.hidden, mask, hidden_dtype)
