@@ -54,3 +54,4 @@ checkpoint_dir: checkpoints
 checkpoint_every: 100
 log_every_s: 30.0
 threads: 1
+workers: 1                 # processes that share each step's rollouts, gradients summed

@@ -8,7 +8,11 @@ import dataclasses
 import filecmp
 import json
 import math
+import multiprocessing
 import os
+import subprocess
+import sys
+import tempfile
 
 import numpy as np
 import pytest
@@ -327,8 +331,8 @@ def test_a_run_widened_from_relative_actors_exports_actors_of_the_wider_layout(
         load_actors(str(tmp_path / 'plan'), 'relative', LIMITS)
 
 
-def test_resume_after_ctrl_c_continues_exactly(tmp_path, monkeypatch):
-    assert tune(tmp_path, 'whole') == 0
+def tune_interrupted_at_the_third_iteration(tmp_path, monkeypatch, name, *overrides):
+    """Run :func:`tune` with Ctrl-C pressed in its third iteration; return its exit code."""
     summarize = chain_tuning.summarize_batch
     calls = []
 
@@ -339,8 +343,15 @@ def test_resume_after_ctrl_c_continues_exactly(tmp_path, monkeypatch):
         return summarize(*args)
 
     monkeypatch.setattr(chain_tuning, 'summarize_batch', interrupt_at_the_third_iteration)
-    assert tune(tmp_path, 'split') == 130
-    monkeypatch.setattr(chain_tuning, 'summarize_batch', summarize)
+    try:
+        return tune(tmp_path, name, *overrides)
+    finally:
+        monkeypatch.setattr(chain_tuning, 'summarize_batch', summarize)
+
+
+def test_resume_after_ctrl_c_continues_exactly(tmp_path, monkeypatch):
+    assert tune(tmp_path, 'whole') == 0
+    assert tune_interrupted_at_the_third_iteration(tmp_path, monkeypatch, 'split') == 130
     checkpoint = tmp_path / 'checkpoints' / 'split' / 'latest.pt'
     assert torch.load(checkpoint, weights_only=False)['iteration'] == 2
     assert chain_tuning.main(['--resume', str(checkpoint),
@@ -351,6 +362,85 @@ def test_resume_after_ctrl_c_continues_exactly(tmp_path, monkeypatch):
             torch.testing.assert_close(resumed[key], whole[key], rtol=0, atol=0)
 
 
+def worker_gradient(group, objective):
+    """Return the loss and summed gradients of ``group``'s part of a batch of 5 episodes."""
+    config = chain_tuning.ChainTuningConfig(max_steps=30, separation_m=12.0,
+                                            objective=objective)
+    formation, batch = training_batch(config, 5, 4)
+    rollout = shipped_rollout(formation)
+    rows = group.rows(5)
+    loss = chain_tuning.batch_loss(rollout, tuple(tensor[rows].double() for tensor in batch),
+                                   config, group.total)[0]
+    parameters = [p for module in rollout.followers.values() for p in module.parameters()]
+    loss.backward()
+    group.sum_gradients(parameters)
+    return float(group.total(loss.detach())), [p.grad for p in parameters]
+
+
+WORKER_SCRIPT = """
+import sys
+sys.path.insert(0, sys.argv[1])
+import torch
+import test_chain_tuning
+from usv_policy.chain_tuning import WorkerGroup
+rank, rendezvous, objective, out = int(sys.argv[2]), sys.argv[3], sys.argv[4], sys.argv[5]
+group = WorkerGroup.join(rank, 2, rendezvous)
+result = test_chain_tuning.worker_gradient(group, objective)
+group.leave()
+if rank == 0:
+    torch.save(result, out)
+"""
+
+
+@pytest.mark.parametrize('objective', ['bar', 'samples'])
+def test_two_workers_take_the_gradient_of_the_whole_batch(tmp_path, objective):
+    # Worker processes of 3 and 2 of 5 episodes, joined as chain_tune joins them.
+    script = tmp_path / 'worker.py'
+    script.write_text(WORKER_SCRIPT)
+    out = tmp_path / 'result.pt'
+    workers = [subprocess.Popen([sys.executable, str(script), os.path.dirname(__file__),
+                                 str(rank), str(tmp_path), objective, str(out)])
+               for rank in range(2)]
+    try:
+        assert [worker.wait(timeout=300) for worker in workers] == [0, 0]
+    finally:
+        for worker in workers:
+            worker.kill()
+    loss, gradients = torch.load(out)
+    expected_loss, expected = worker_gradient(chain_tuning.WorkerGroup(), objective)
+    # The actors compute in float32, whose rounding depends a little on the batch's size.
+    assert loss == pytest.approx(expected_loss, rel=1e-6)
+    for got, want in zip(gradients, expected):
+        assert float((got - want).norm()) <= 1e-4 * float(want.norm()) + 1e-9
+
+
+def rendezvous_directories():
+    return {name for name in os.listdir(tempfile.gettempdir()) if name.startswith('chain_tune-')}
+
+
+def test_a_run_of_two_workers_resumes_exactly_and_stops_its_helper_on_ctrl_c(
+        tmp_path, monkeypatch):
+    before = rendezvous_directories()
+    assert tune(tmp_path, 'whole2', '--set', 'workers=2') == 0
+    assert tune(tmp_path, 'whole1') == 0
+    histories = [np.load(tmp_path / 'checkpoints' / name / 'history.npy')
+                 for name in ('whole1', 'whole2')]
+    # The first step's loss is the same batch's, before either run has moved.
+    assert histories[1][0, 0] == pytest.approx(histories[0][0, 0], rel=1e-5)
+    assert tune_interrupted_at_the_third_iteration(tmp_path, monkeypatch, 'split2',
+                                                   '--set', 'workers=2') == 130
+    assert multiprocessing.active_children() == []
+    checkpoint = tmp_path / 'checkpoints' / 'split2' / 'latest.pt'
+    assert chain_tuning.main(['--resume', str(checkpoint),
+                              '--set', f'export_dir={tmp_path / "resumed2"}']) == 0
+    for role in chain_tuning.FOLLOWER_ROLES:
+        whole = state_of(tmp_path / 'whole2', role)
+        resumed = state_of(tmp_path / 'resumed2', role)
+        for key in whole:
+            torch.testing.assert_close(resumed[key], whole[key], rtol=0, atol=0)
+    assert rendezvous_directories() <= before
+
+
 @pytest.mark.parametrize('override, named', [
     ('loss_start=50', 'loss_start'),
     ('init_from=/nonexistent/models', '/nonexistent/models'),
@@ -358,11 +448,21 @@ def test_resume_after_ctrl_c_continues_exactly(tmp_path, monkeypatch):
     ('no_such_option=1', 'no_such_option'),
     ('follower_layout=planned', 'follower_layout'),
     ('follower_layout=paper', 'paper'),
+    ('workers=0', 'workers'),
+    ('workers=5', 'workers'),
 ])
 def test_bad_options_are_refused_by_name(tmp_path, capsys, override, named):
     assert tune(tmp_path, 'bad', '--set', override) == 2
     assert named in capsys.readouterr().err
     assert not (tmp_path / 'bad').exists()
+
+
+def test_a_missing_source_is_reported_once_before_helpers_start(tmp_path, capsys):
+    assert tune(tmp_path, 'bad', '--set', 'workers=2',
+                '--set', 'init_from=/nonexistent/models') == 2
+    error = capsys.readouterr().err
+    assert error.count('/nonexistent/models') == 1 and 'Traceback' not in error
+    assert multiprocessing.active_children() == []
 
 
 def test_the_outlier_cap_makes_errors_beyond_it_count_linearly():

@@ -26,11 +26,14 @@ torch rollout equal to :func:`usv_policy.rollout.run_formation`.
 import argparse
 import dataclasses
 from dataclasses import dataclass, field
+import datetime
 import json
 import math
 import os
 import shutil
+import signal
 import sys
+import tempfile
 import time
 import types
 import warnings
@@ -114,7 +117,10 @@ class ChainTuningConfig:
 
     Bookkeeping: ``seed`` (python, numpy and torch; the episodes), ``run_name``,
     ``checkpoint_dir`` and ``checkpoint_every`` (iterations), ``log_every_s`` (progress
-    lines) and ``threads`` (torch threads; 1 keeps a run deterministic on this machine).
+    lines), ``threads`` (torch threads per process; 1 keeps a run deterministic on this
+    machine) and ``workers``: processes that share each step's rollouts, every one rolling
+    out its part of the same ``num_envs`` episodes and all summing their gradients
+    (:class:`WorkerGroup`), so that a step descends the same loss on one core or on several.
     """
 
     seed: int = 3
@@ -156,6 +162,7 @@ class ChainTuningConfig:
     checkpoint_every: int = 100
     log_every_s: float = 30.0
     threads: int = 1
+    workers: int = 1
 
     @classmethod
     def from_yaml(cls, path, overrides=()):
@@ -181,6 +188,7 @@ class ChainTuningConfig:
             ('far_start_scale', self.far_start_scale >= 1.0, '>= 1'),
             ('checkpoint_every', self.checkpoint_every >= 1, '>= 1'),
             ('threads', self.threads >= 1, '>= 1'),
+            ('workers', 1 <= self.workers <= self.num_envs, 'in [1, num_envs]'),
             ('separation_m', self.separation_m >= 0.0, '>= 0'),
             ('separation_weight', self.separation_weight >= 0.0, '>= 0'),
             ('outlier_cap', self.outlier_cap >= 0.0, '>= 0'),
@@ -429,7 +437,12 @@ class ChainRollout:
                                states[..., self.followed, :], self.side, distance, angle)
 
 
-def chain_loss(distance_error, angle_error, active, config, smooth=1e-3):
+def whole_batch(count):
+    """Return ``count``: the ``total`` of a batch that one process rolls out whole."""
+    return count
+
+
+def chain_loss(distance_error, angle_error, active, config, smooth=1e-3, total=whole_batch):
     """Return the loss of one batch of rollouts under ``config.objective``.
 
     ``'samples'``: the mean over every counted sample (from ``loss_start``) and follower of
@@ -438,7 +451,8 @@ def chain_loss(distance_error, angle_error, active, config, smooth=1e-3):
     ends where the leader arrives, as in :func:`usv_formation.metrics.summarize_run`), in
     the same units, squared so that the followers furthest outside weigh most (linearly
     beyond ``config.outlier_cap``, if > 0), and averaged. ``|x|`` is ``sqrt(x^2 + smooth)``,
-    whose gradient is defined at 0.
+    whose gradient is defined at 0. ``total`` (:meth:`WorkerGroup.total`) turns the counts
+    the averages divide by into those of the whole batch, of which this is one worker's part.
     """
     distance = torch.sqrt((distance_error / config.distance_scale_m) ** 2 + smooth)
     angle = torch.sqrt((angle_error / math.radians(config.angle_scale_deg)) ** 2 + smooth)
@@ -450,10 +464,11 @@ def chain_loss(distance_error, angle_error, active, config, smooth=1e-3):
                              (angle * window).sum(0) / count])
         cap = config.outlier_cap
         if cap > 0.0:
-            return torch.where(means < cap, means ** 2,
-                               2.0 * cap * means - cap ** 2).sum(0).mean()
-        return (means ** 2).sum(0).mean()
-    return window_mean(distance + angle, counted_samples(active, config.loss_start))
+            squares = torch.where(means < cap, means ** 2, 2.0 * cap * means - cap ** 2)
+        else:
+            squares = means ** 2
+        return squares.sum() / total(squares.new_tensor(float(squares[0].numel())))
+    return window_mean(distance + angle, counted_samples(active, config.loss_start), total)
 
 
 def counted_samples(active, first):
@@ -462,14 +477,20 @@ def counted_samples(active, first):
     return (active * (sample >= first))[..., None]
 
 
-def window_mean(values, window):
-    """Mean of ``values`` ``(S + 1, K, F)`` over the samples ``window`` weights."""
+def window_mean(values, window, total=whole_batch):
+    """Mean of ``values`` ``(S + 1, K, F)`` over the samples ``window`` weights.
+
+    ``total``: as in :func:`chain_loss`.
+    """
     window = window.expand_as(values)
-    return (values * window).sum() / window.sum().clamp(min=1.0)
+    return (values * window).sum() / total(window.sum()).clamp(min=1.0)
 
 
-def separation_penalty(states, active, config):
-    """``separation_weight`` x mean over active samples of the pairs' closeness penalty."""
+def separation_penalty(states, active, config, total=whole_batch):
+    """``separation_weight`` x mean over active samples of the pairs' closeness penalty.
+
+    ``total``: as in :func:`chain_loss`.
+    """
     if config.separation_m <= 0.0:
         return states.new_zeros(())
     position = states[..., :2]
@@ -478,7 +499,7 @@ def separation_penalty(states, active, config):
     distance = torch.sqrt((gap[..., pairs[0], pairs[1], :] ** 2).sum(-1) + 1e-6)
     penalty = (torch.relu(1.0 - distance / config.separation_m) ** 2).sum(-1)
     return (config.separation_weight * (penalty * active).sum()
-            / active.sum().clamp(min=1.0))
+            / total(active.sum()).clamp(min=1.0))
 
 
 def episode_options(config, layout):
@@ -564,6 +585,129 @@ def run(argv=None):
         config = ChainTuningConfig.from_yaml(args.config, args.set)
     if not config.run_name:
         config.run_name = f'chain-seed{config.seed}-{time.strftime("%Y%m%d-%H%M%S")}'
+    if config.workers == 1:
+        return tune(config, checkpoint, WorkerGroup())
+    # A missing or refused file is reported once, here, before any helper reads it too.
+    limits = kinematics.VesselLimits.from_yaml(config.vessels)
+    for role in ('leader', *FOLLOWER_ROLES):
+        load_actor(config.init_from, role, model_follower_layout(config.init_from), limits)
+    formation_lib.load_formation(config.formation)
+    rendezvous = tempfile.mkdtemp(prefix='chain_tune-')
+    context = torch.multiprocessing.get_context('spawn')
+    helpers = [context.Process(target=helper_main, daemon=True,
+                               args=(rank, config, args.resume, rendezvous))
+               for rank in range(1, config.workers)]
+    for helper in helpers:
+        helper.start()
+    group = WorkerGroup.join(0, config.workers, rendezvous)
+    # SIGTERM (`timeout`, a supervisor) stops the run as Ctrl-C does, helpers and all.
+    default_sigterm = signal.signal(signal.SIGTERM, interrupt)
+    finished = False
+    try:
+        export_dir = tune(config, checkpoint, group)
+        finished = True
+        return export_dir
+    except RuntimeError as error:
+        # A helper that stopped leaves worker 0 with a broken collective.
+        failed = [helper.pid for helper in helpers if helper.exitcode not in (None, 0)]
+        raise ChildProcessError(f'chain tuning worker(s) {failed or "?"} stopped: '
+                                f'{error}') from None
+    finally:
+        # Helpers end with the run; after a failure or Ctrl-C they wait at a collective.
+        for helper in helpers:
+            if finished:
+                helper.join(timeout=WORKER_TIMEOUT_S)
+            if helper.is_alive():
+                helper.terminate()
+            helper.join()
+        group.leave()
+        shutil.rmtree(rendezvous, ignore_errors=True)
+        signal.signal(signal.SIGTERM, default_sigterm)
+
+
+def interrupt(signum, frame):
+    """Raise ``KeyboardInterrupt``: a signal handler that makes a signal count as Ctrl-C."""
+    raise KeyboardInterrupt
+
+
+def helper_main(rank, config, resume, rendezvous):
+    """Run worker ``rank`` (not 0): roll out its rows of every step, and nothing else.
+
+    It ignores Ctrl-C, which worker 0 answers for the run (it stops its helpers).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    group = WorkerGroup.join(rank, config.workers, rendezvous)
+    try:
+        tune(config, None if resume is None else torch.load(resume, weights_only=False), group)
+    except RuntimeError:
+        # Worker 0 stopped (or failed) and says so; this helper just ends.
+        pass
+    except (ValueError, OSError) as error:
+        print(f'chain_tune: worker {rank}: error: {error}', file=sys.stderr)
+        sys.exit(1)
+    finally:
+        group.leave()
+
+
+class WorkerGroup:
+    """The processes of one run that share each step's rollouts (``config.workers``).
+
+    Every worker draws the same episodes from the same seed and rolls out its own rows of
+    them (:meth:`rows`); the averages of the loss divide by the whole batch's counts
+    (:meth:`total`) and the gradients are summed (:meth:`sum_gradients`), so every worker
+    takes the same step, the one a single process would take up to the order of the sums.
+    Worker 0 logs, validates, checkpoints and exports. Made without arguments: one worker.
+    """
+
+    def __init__(self, rank=0, size=1):
+        self.rank = rank
+        self.size = size
+
+    @classmethod
+    def join(cls, rank, size, rendezvous):
+        """Join the gloo process group of ``size`` workers that meet in ``rendezvous``."""
+        torch.distributed.init_process_group(
+            'gloo', init_method='file://' + os.path.join(rendezvous, 'store'), rank=rank,
+            world_size=size, timeout=datetime.timedelta(seconds=WORKER_TIMEOUT_S))
+        return cls(rank, size)
+
+    def leave(self):
+        """Leave the process group, if any."""
+        if self.size > 1 and torch.distributed.is_initialized():
+            torch.distributed.destroy_process_group()
+
+    def rows(self, count):
+        """Return the indices of this worker's episodes in a batch of ``count``."""
+        return torch.as_tensor(np.array_split(np.arange(count), self.size)[self.rank])
+
+    def total(self, value):
+        """Return the sum of ``value`` over the workers (a constant: no gradient flows back)."""
+        if self.size == 1:
+            return value
+        value = value.detach().clone()
+        torch.distributed.all_reduce(value)
+        return value
+
+    def sum_gradients(self, parameters):
+        """Replace every parameter's gradient by its sum over the workers."""
+        if self.size == 1:
+            return
+        flat = torch.cat([p.grad.flatten() for p in parameters])
+        torch.distributed.all_reduce(flat)
+        for p, part in zip(parameters, flat.split([p.numel() for p in parameters])):
+            p.grad.copy_(part.view_as(p))
+
+
+# Seconds a worker waits for the others at a collective before it gives up.
+WORKER_TIMEOUT_S = 300
+
+
+def tune(config, checkpoint, group):
+    """Run ``config`` (from ``checkpoint``, if given) as worker ``group.rank``.
+
+    Returns the export directory (worker 0) or ``None`` (the others).
+    """
+    lead = group.rank == 0
     torch.set_num_threads(config.threads)
     rng = seed_everything(config.seed)
 
@@ -586,7 +730,7 @@ def run(argv=None):
     rollout = ChainRollout(formation, limits, leader, followers, layout,
                            state_grad_clip=config.state_grad_clip)
     validation = None
-    if config.validation_envs:
+    if config.validation_envs and lead:
         validation = draw_episodes(TrainingFormation(
             episode_options(dataclasses.replace(config, num_envs=config.validation_envs),
                             'paper'),
@@ -615,11 +759,14 @@ def run(argv=None):
         history = checkpoint['history']
         validations[:] = checkpoint['validations']
         best.update(checkpoint['best'])
-        print(f'resumed {args.resume} at iteration {start}', flush=True)
+        if lead:
+            print(f'resumed {config.run_name} at iteration {start}', flush=True)
     run_dir = os.path.join(config.checkpoint_dir, config.run_name)
-    os.makedirs(run_dir, exist_ok=True)
-    print(f'run {config.run_name}: {config.iterations} iterations x {config.num_envs} '
-          f'rollouts of {config.max_steps} samples, from {config.init_from}', flush=True)
+    if lead:
+        os.makedirs(run_dir, exist_ok=True)
+        print(f'run {config.run_name}: {config.iterations} iterations x {config.num_envs} '
+              f'rollouts of {config.max_steps} samples, from {config.init_from}'
+              + (f', {config.workers} workers' if config.workers > 1 else ''), flush=True)
 
     def save_checkpoint(iteration, elapsed):
         state = {'config': dataclasses.asdict(config), 'iteration': iteration,
@@ -637,17 +784,23 @@ def run(argv=None):
     last_log = -math.inf
     if validation is not None and not validations:
         validate(0)
+    rows = group.rows(config.num_envs)
     for iteration in range(start, config.iterations):
-        loss, distance_error, angle_error, active = batch_loss(
-            rollout, draw_episodes(envs), config)
+        part = tuple(tensor[rows] for tensor in draw_episodes(envs))
+        loss, distance_error, angle_error, active = batch_loss(rollout, part, config,
+                                                               group.total)
         optimizer.zero_grad()
         loss.backward()
+        group.sum_gradients(parameters)
         torch.nn.utils.clip_grad_norm_(parameters, config.grad_clip)
         optimizer.step()
         schedule.step()
-        history.append(summarize_batch(loss, distance_error, angle_error, active, config))
+        history.append(summarize_batch(loss, distance_error, angle_error, active, config,
+                                       group.total))
         elapsed = elapsed_before + time.time() - t0
         done = iteration + 1
+        if not lead:
+            continue
         if validation is not None and (done % config.validate_every == 0
                                        or done == config.iterations):
             validate(done)
@@ -663,6 +816,8 @@ def run(argv=None):
                   f'derr {recent[:, 1].mean():.2f}m aerr {recent[:, 2].mean():.2f}deg '
                   f'elapsed {elapsed:.0f}s eta {per_iteration * (config.iterations - done):.0f}s'
                   + selected, flush=True)
+    if not lead:
+        return None
     elapsed = elapsed_before + time.time() - t0
     # One row per iteration: loss, mean |d err| (m), mean |angle err| (deg); usv_policy.report.
     np.save(os.path.join(run_dir, 'history.npy'), np.array(history))
@@ -682,26 +837,32 @@ def run(argv=None):
     return config.export_dir
 
 
-def batch_loss(rollout, batch, config):
-    """Roll ``batch`` (:func:`draw_episodes`) out; return the loss, the errors and ``active``."""
+def batch_loss(rollout, batch, config, total=whole_batch):
+    """Roll ``batch`` (:func:`draw_episodes`) out; return the loss, the errors and ``active``.
+
+    ``total``: as in :func:`chain_loss`, for a batch that is one worker's part.
+    """
     state, distance, angle, goal = batch
     states, active = rollout.run(state, distance, angle, goal, config.max_steps,
                                  config.goal_tolerance)
     distance_error, angle_error = rollout.errors(states, distance, angle)
-    loss = (chain_loss(distance_error, angle_error, active, config)
-            + separation_penalty(states, active, config))
+    loss = (chain_loss(distance_error, angle_error, active, config, total=total)
+            + separation_penalty(states, active, config, total))
     return loss, distance_error, angle_error, active
 
 
-def summarize_batch(loss, distance_error, angle_error, active, config):
+def summarize_batch(loss, distance_error, angle_error, active, config, total=whole_batch):
     """``[loss, mean |d err| m, mean |angle err| deg]``, errors from ``loss_start`` on.
 
     The errors are for the progress lines only, on every objective the same window.
+    ``total``: as in :func:`chain_loss`; the loss and the means are then this worker's
+    parts of them, which it sums.
     """
     window = counted_samples(active, config.loss_start)
     with torch.no_grad():
-        return [float(loss.detach()), float(window_mean(distance_error.abs(), window)),
-                math.degrees(float(window_mean(angle_error.abs(), window)))]
+        return [float(total(loss.detach())),
+                float(total(window_mean(distance_error.abs(), window, total))),
+                math.degrees(float(total(window_mean(angle_error.abs(), window, total))))]
 
 
 if __name__ == '__main__':
