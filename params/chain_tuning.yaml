@@ -54,4 +54,5 @@ checkpoint_dir: checkpoints
 checkpoint_every: 100
 log_every_s: 30.0
 threads: 1
-workers: 1                 # processes that share each step's rollouts, gradients summed
+workers: 2                 # processes that share each step's rollouts, gradients summed
+                           # (session 17, AMD EPYC: 0.45 s per iteration against 0.58 s)

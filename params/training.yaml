@@ -66,5 +66,6 @@ run_name: ''               # default seed<seed>-<date>
 checkpoint_dir: checkpoints
 checkpoint_every: 2500
 log_every_s: 30.0
-threads: 1                 # torch threads; 1 is robust on a shared 2-core machine
+threads: 2                 # torch threads: both cores (session 17, AMD EPYC: 490 s for the
+                           # 25000 steps against 650 s with 1)
 export_dir: models

@@ -268,7 +268,7 @@ def tune(tmp_path, name, *overrides):
         '--set', f'init_from={MODELS}', '--set', f'export_dir={tmp_path / name}',
         '--set', f'checkpoint_dir={tmp_path / "checkpoints"}', '--set', f'run_name={name}',
         '--set', 'num_envs=4', '--set', 'max_steps=20', '--set', 'iterations=4',
-        '--set', 'checkpoint_every=2', *overrides])
+        '--set', 'checkpoint_every=2', '--set', 'workers=1', *overrides])
 
 
 def state_of(directory, role):
