@@ -50,6 +50,8 @@ from usv_policy.train import (git_commit, load_config, run_command, seed_everyth
 FOLLOWER_ROLES = ('left', 'right')
 # What --resume may change of a checkpoint's config: where to export.
 EXPORT_OPTIONS = ('export_dir',)
+# Seconds a worker waits for the others at a collective before it gives up.
+WORKER_TIMEOUT_S = 300
 
 
 @dataclass
@@ -608,10 +610,16 @@ def run(argv=None):
         finished = True
         return export_dir
     except RuntimeError as error:
-        # A helper that stopped leaves worker 0 with a broken collective.
-        failed = [helper.pid for helper in helpers if helper.exitcode not in (None, 0)]
-        raise ChildProcessError(f'chain tuning worker(s) {failed or "?"} stopped: '
-                                f'{error}') from None
+        # A helper that stopped leaves worker 0 with a broken collective (the helper has
+        # said why); any other error is this process's own.
+        for helper in helpers:
+            helper.join(timeout=5.0)
+        failed = [rank for rank, helper in enumerate(helpers, 1)
+                  if helper.exitcode not in (None, 0)]
+        if not failed:
+            raise
+        raise ChildProcessError(f'chain tuning worker(s) {failed} stopped, and so did this '
+                                f'run: {error}') from None
     finally:
         # Helpers end with the run; after a failure or Ctrl-C they wait at a collective.
         for helper in helpers:
@@ -639,10 +647,9 @@ def helper_main(rank, config, resume, rendezvous):
     group = WorkerGroup.join(rank, config.workers, rendezvous)
     try:
         tune(config, None if resume is None else torch.load(resume, weights_only=False), group)
-    except RuntimeError:
-        # Worker 0 stopped (or failed) and says so; this helper just ends.
-        pass
-    except (ValueError, OSError) as error:
+    except (ValueError, OSError, RuntimeError) as error:
+        # Worker 0 stops its helpers before it ends; a collective that fails here means
+        # that it died, or that this helper did something wrong, which only it can say.
         print(f'chain_tune: worker {rank}: error: {error}', file=sys.stderr)
         sys.exit(1)
     finally:
@@ -696,10 +703,6 @@ class WorkerGroup:
         torch.distributed.all_reduce(flat)
         for p, part in zip(parameters, flat.split([p.numel() for p in parameters])):
             p.grad.copy_(part.view_as(p))
-
-
-# Seconds a worker waits for the others at a collective before it gives up.
-WORKER_TIMEOUT_S = 300
 
 
 def tune(config, checkpoint, group):
