@@ -29,7 +29,7 @@ import sys
 import time
 
 import torch
-from usv_formation import kinematics, metrics
+from usv_formation import kinematics, mdp, metrics
 from usv_formation.formation import load_formation
 from usv_policy import chain_tuning
 from usv_policy.actor import load_actor
@@ -45,6 +45,8 @@ class OpenLoopRollout(chain_tuning.ChainRollout):
 
     def __init__(self, formation, limits, leader, layout, accel, turn_rate):
         super().__init__(formation, limits, leader, {}, layout, torch.float64)
+        # Replayed actions need no plans of the vessels ahead.
+        self.followed_plan_horizon = 0
         self.accel = accel
         self.turn_rate = turn_rate
         self.sample = 0
@@ -54,7 +56,8 @@ class OpenLoopRollout(chain_tuning.ChainRollout):
         self.sample = 0
         return super().run(state, distance, angle, goal, steps, goal_tolerance)
 
-    def actions(self, state, previous, distance, angle, goal, leader_plan=None):
+    def actions(self, state, previous, distance, angle, goal, leader_plan=None,
+                followed_own_plan=None):
         """Return the leader actor's action and the followers' next free actions."""
         sample, self.sample = self.sample, self.sample + 1
         return self.with_leader(state, goal, self.accel[sample][None],
@@ -68,6 +71,13 @@ def load_models(models, limits):
     followers = {role: load_actor(models, role, layout, limits).module
                  for role in chain_tuning.FOLLOWER_ROLES}
     return layout, leader, followers
+
+
+def plan_methods(followers, layout):
+    """Return the followers' own-plan predictors for a layout that observes them, or None."""
+    if not mdp.follower_layout(layout).followed_plan_horizon:
+        return None
+    return {role: module.plan for role, module in followers.items()}
 
 
 def scored(formation, states, goal, limits):
@@ -93,18 +103,12 @@ def bound(formation, goal, limits, models, iterations, lr):
     angle = torch.as_tensor(topology.angle[1:])[None]
     target = torch.tensor([goal], dtype=torch.float64)
     actors = chain_tuning.ChainRollout(formation, limits, leader, followers, layout,
-                                       torch.float64)
+                                       torch.float64, predictors=plan_methods(followers, layout))
     with torch.no_grad():
         states, active = actors.run(start, distance, angle, target, STEP_LIMIT, GOAL_TOLERANCE)
         samples = int(active[:, 0].sum())
         states = states[:samples]
-        previous = torch.cat([states[:1], states[:-1]])
-        horizon = actors.plan_horizon
-        plans = (actors.leader_plans(start[:, 0], target, samples - 1 + horizon)
-                 if horizon else None)
-        accel, turn_rate = zip(*(actors.actions(
-            states[k], previous[k], distance, angle, target,
-            plans[:, k:k + horizon] if horizon else None) for k in range(samples - 1)))
+        accel, turn_rate = zip(*actors.commands[:samples - 1])
     accel = torch.cat(accel)[:, 1:].clone().requires_grad_(True)
     turn_rate = torch.cat(turn_rate)[:, 1:].clone().requires_grad_(True)
     rollout = OpenLoopRollout(formation, limits, leader, layout, accel, turn_rate)

@@ -7,8 +7,9 @@
 seed: 3
 init_from: output/ddpg     # exported actor set of the DDPG run (leader.pt, left.pt, right.pt)
 export_dir: models
-follower_layout: relative_plan_slot  # widens the source ('relative') by the leader plan and
-                                    # the follower's own slot; '': keep
+follower_layout: relative_plan_slot_followed_plan  # widens the source ('relative') by the
+                           # leader plan, the follower's own slot and the followed vessel's plan
+                           # (the leader's, or a follower's prediction of its own turns); '': keep
 added_input_scale: 10.0    # input gain of the widened plan inputs (rad/s: 0.07 -> 0.7)
 
 # Episodes, drawn by the DDPG trainer's env (the names of TrainConfig's fields)
@@ -38,7 +39,8 @@ separation_m: 12.0         # > 0: penalise vessel pairs closer than this, m (0: 
 separation_weight: 1.0     # ... weight of that penalty
 
 # Optimiser
-iterations: 2400
+iterations: 1800           # session 18: 2400 with the followed vessel's plan (0.60 s each on
+                           # the AMD EPYC) would take make train past its 30 min
 lr: 1.0e-4                 # Adam, cosine decay to 0
 grad_clip: 1.0
 state_grad_clip: 1.0       # clip each rollout's state gradient to this norm at every sample (0: off)

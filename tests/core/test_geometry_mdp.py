@@ -237,3 +237,19 @@ def test_relative_plan_slot_layout_appends_the_followers_own_slot():
                                     np.array([30.0, 40.0]), np.array([2.5, 2.8]), 5.0,
                                     'relative_plan_slot', None, 1.0, np.stack([plan] * 2))
     assert both[:, -2:].tolist() == [[30.0, 2.5], [40.0, 2.8]]
+
+
+def test_followed_plan_layout_appends_the_plan_of_the_vessel_ahead_and_needs_it():
+    pose = POSES[2]
+    args = (pose['follower'], pose['leader'], pose['side'], pose['d'], pose['theta'], 5.0)
+    plan = np.linspace(-0.07, 0.07, mdp.PLAN_HORIZON)
+    ahead = np.linspace(0.1, -0.1, mdp.PLAN_HORIZON)
+    layout = 'relative_plan_slot_followed_plan'
+    observation = mdp.follower_observation(*args, layout, None, 1.0, plan, ahead)
+    slotted = mdp.follower_observation(*args, 'relative_plan_slot', None, 1.0, plan)
+    assert len(observation) == mdp.follower_layout(layout).size == len(slotted) + len(ahead)
+    assert mdp.follower_layout(layout).followed_plan_horizon == mdp.PLAN_HORIZON
+    assert observation[:len(slotted)].tolist() == slotted.tolist()
+    assert observation[len(slotted):].tolist() == ahead.tolist()
+    with pytest.raises(ValueError, match=f'{layout!r} observes the plan of the followed'):
+        mdp.follower_observation(*args, layout, None, 1.0, plan)

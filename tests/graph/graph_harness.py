@@ -242,8 +242,12 @@ def get_parameters(harness, node, target, names):
     return [parameter_value_to_python(value) for value in response.values]
 
 
-def evaluator_states(formation_spec, goal, controller, max_steps=300, models=MODELS):
-    """Return the offline evaluator's trajectory for the same formation, goal and models."""
+def evaluator_states(formation_spec, goal, controller, max_steps=300, models=MODELS,
+                     controller_class=None):
+    """Return the offline evaluator's trajectory for the same formation, goal and models.
+
+    ``controller_class``: a :class:`usv_policy.rollout.DdpgController` subclass to run.
+    """
     from usv_formation import classical
     from usv_formation.kinematics import VesselLimits
     from usv_policy.rollout import run_formation
@@ -253,8 +257,8 @@ def evaluator_states(formation_spec, goal, controller, max_steps=300, models=MOD
         from usv_policy.evaluate import model_follower_layout
         from usv_policy.rollout import DdpgController
 
-        law = DdpgController(formation_spec, limits, str(models),
-                             model_follower_layout(str(models)))
+        law = (controller_class or DdpgController)(formation_spec, limits, str(models),
+                                                   model_follower_layout(str(models)))
     else:
         law = classical.ClassicalController(formation_spec, limits)
     return run_formation(formation_spec, goal, law, limits, max_steps)

@@ -4,8 +4,10 @@ Plan actors from a short chain-tuning run of the shipped ones (widened to the la
 params/chain_tuning.yaml if they lack it; a large learning rate, so that the plan steers
 them) fly case2 in lockstep, one process per vessel: the graph equals the offline evaluator,
 which rolls the leader forward itself at every step, although each rank takes its plan from
-the previous step's commands; every command carries the leader's coming turns. A plan
-follower behind a node that forwards no plan falls back.
+the previous step's commands; every command carries the leader's coming turns, and every
+follower's its own predicted ones, which the vessel behind it observes (layout
+'relative_plan_slot_followed_plan'). A plan follower behind a node that forwards no plan falls
+back.
 """
 
 import math
@@ -17,6 +19,7 @@ from graph_harness import REPO_ROOT
 import numpy as np
 import pytest
 from usv_formation import mdp
+from usv_policy.rollout import DdpgController
 
 pytestmark = [pytest.mark.ros,
               pytest.mark.skipif(not have_models(), reason='models/*.pt not trained yet')]
@@ -77,7 +80,25 @@ def test_case2_with_plan_actors_equals_the_offline_evaluator(launch, watch, plan
             origin = max(0, k - rank)
             assert command.leader_plan_step == origin, (vid, rank, k)
             assert list(command.leader_plan) == list(leader[origin].leader_plan), (vid, k)
+    # Every follower sends its prediction of its own next turns, which the vessel behind it
+    # observes: without them (the leader's plan in their place) the second rank flies
+    # another path, so the graph above used them.
+    assert all(len(leader[k].own_plan) == 0 for k in range(steps))
+    assert all(len(watcher.commands[vid][k].own_plan) == mdp.PLAN_HORIZON
+               for vid in ids[1:] for k in range(steps))
+    without = evaluator_states(graph.formation, GOAL, 'ddpg', models=plan_models,
+                               controller_class=LeaderPlanOnly)
+    assert np.abs(without[:, :, :2] - expected[:, :, :2]).max() > 1e-3
     assert graph.alive(), graph.describe()
+
+
+class LeaderPlanOnly(DdpgController):
+    """The evaluator's controller with the leader's plan in place of every follower's own."""
+
+    def act(self, state, goal, previous=None):
+        """Forget the followers' predictions: the leader's plan stands in for them."""
+        self._own_plans = {}
+        return super().act(state, goal, previous)
 
 
 def rank_of(formation, vessel_id):

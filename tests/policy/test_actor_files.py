@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 import torch
 from usv_formation import kinematics, mdp
-from usv_policy.actor import ActorMetadataError, ExportedActor, load_actor, ROLES
+from usv_policy.actor import (ActorMetadataError, ExportedActor, load_actor, PlanningActor,
+                              PlanPredictor, ROLES)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 MODELS = os.path.join(ROOT, 'models')
@@ -20,15 +21,26 @@ def shipped_layout():
         return json.load(stream)['observation_layout']['name']
 
 
+def eager_module(actor):
+    """Return the eager module a loaded actor was scripted from, rebuilt from its tensors."""
+    if 'plan_output' in actor.metadata:
+        return PlanningActor.from_state_dict(actor.module.state_dict(),
+                                             actor.metadata['plan_output']['bound'])
+    return ExportedActor.from_state_dict(actor.module.state_dict())
+
+
 @pytest.mark.parametrize('role', ROLES)
 def test_shipped_actor_loads_and_matches_eager(role):
     actor = load_actor(MODELS, role, shipped_layout(), LIMITS)
-    eager = ExportedActor.from_state_dict(actor.module.state_dict())
+    eager = eager_module(actor)
     obs = torch.from_numpy(np.random.default_rng(0).normal(size=(256, actor.layout.size))
                            .astype(np.float32))
     with torch.no_grad():
         np.testing.assert_allclose(actor.module(obs).numpy(), eager(obs).numpy(),
                                    rtol=1e-5, atol=1e-6)
+        if 'plan_output' in actor.metadata:
+            np.testing.assert_allclose(actor.module.plan(obs).numpy(),
+                                       eager.plan(obs).numpy(), rtol=1e-5, atol=1e-6)
     single = actor(obs[0].numpy())
     assert single.shape == ((1,) if role == 'leader' else (2,))
     bound = np.array([m['max'] for m in actor.metadata['actions']])
@@ -84,3 +96,60 @@ def test_wrong_observation_size_is_refused_at_call():
     actor = load_actor(MODELS, 'leader', shipped_layout(), LIMITS)
     with pytest.raises(ValueError, match='leader.pt'):
         actor(np.zeros(3))
+
+
+@pytest.fixture
+def planning_copy(tmp_path):
+    """Return the shipped set with followers that predict their own turns (random weights)."""
+    layout = mdp.follower_layout('relative_plan_slot_followed_plan')
+    torch.manual_seed(0)
+    for role in ROLES:
+        shutil.copy(os.path.join(MODELS, f'{role}.json'), tmp_path)
+        module = torch.jit.load(os.path.join(MODELS, f'{role}.pt'))
+        if role != 'leader':
+            state = dict(eager_module(load_actor(MODELS, role, shipped_layout(),
+                                                 LIMITS)).state_dict())
+            state = {key.removeprefix('actor.'): value for key, value in state.items()
+                     if not key.startswith('predictor.')}
+            added = layout.size - state['obs_scale'].numel()
+            state['net.0.weight'] = torch.cat(
+                [state['net.0.weight'], torch.randn(state['net.0.weight'].shape[0], added)], 1)
+            state['obs_scale'] = torch.cat([state['obs_scale'], torch.ones(added)])
+            actor = ExportedActor.from_state_dict(state)
+            predictor = PlanPredictor(state['obs_scale'], mdp.PLAN_HORIZON,
+                                      LIMITS.follower_turn_rate_max)
+            predictor.net[-1].weight.data.normal_()
+            module = torch.jit.script(PlanningActor(actor, predictor))
+            edit(tmp_path / f'{role}.json', lambda m: m.update(
+                observation_layout=layout.as_dict(), plan_output={
+                    'horizon': mdp.PLAN_HORIZON, 'unit': 'rad/s',
+                    'bound': LIMITS.follower_turn_rate_max, 'first_step': 'next'}))
+        module.save(str(tmp_path / f'{role}.pt'))
+    return tmp_path
+
+
+def test_a_planning_actor_predicts_within_its_bound_as_its_eager_module(planning_copy):
+    layout = 'relative_plan_slot_followed_plan'
+    actor = load_actor(str(planning_copy), 'left', layout, LIMITS)
+    obs = np.random.default_rng(1).normal(size=(64, actor.layout.size)).astype(np.float32)
+    plan = actor.plan(obs)
+    assert plan.shape == (64, mdp.PLAN_HORIZON) and plan.dtype == np.float64
+    assert np.abs(plan).max() <= LIMITS.follower_turn_rate_max + 1e-6
+    assert np.abs(plan).max() > 0.5 * LIMITS.follower_turn_rate_max
+    with torch.no_grad():
+        np.testing.assert_allclose(plan, eager_module(actor).plan(torch.from_numpy(obs)),
+                                   rtol=1e-5, atol=1e-7)
+
+
+def test_a_planning_layout_without_a_plan_output_is_refused(planning_copy):
+    layout = 'relative_plan_slot_followed_plan'
+    edit(planning_copy / 'right.json', lambda m: m.pop('plan_output'))
+    with pytest.raises(ActorMetadataError, match=r'right.json.*plan_output'):
+        load_actor(str(planning_copy), 'right', layout, LIMITS)
+    # Metadata that claims a plan for a module without one is refused by the module.
+    state = torch.jit.load(str(planning_copy / 'left.pt')).state_dict()
+    torch.jit.script(ExportedActor.from_state_dict(
+        {key.removeprefix('actor.'): value for key, value in state.items()
+         if not key.startswith('predictor.')})).save(str(planning_copy / 'left.pt'))
+    with pytest.raises(ActorMetadataError, match=r'left.pt.*plan method'):
+        load_actor(str(planning_copy), 'left', layout, LIMITS)

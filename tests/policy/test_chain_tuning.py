@@ -20,7 +20,7 @@ import torch
 from usv_formation import kinematics, mdp, metrics
 from usv_formation.formation import load_formation
 from usv_policy import chain_tuning, report
-from usv_policy.actor import ExportedActor, load_actor, load_actors
+from usv_policy.actor import ExportedActor, load_actor, load_actors, PlanPredictor
 from usv_policy.rollout import DdpgController, run_formation
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -58,23 +58,28 @@ def test_torch_observation_is_the_cores(layout):
     side = rng.choice([-1.0, 1.0], 200)
     distance = rng.uniform(20.0, 50.0, 200)
     angle = rng.uniform(2.0, 3.0, 200)
-    plan = rng.uniform(-0.07, 0.07, (200, mdp.PLAN_HORIZON))
+    plan, ahead = rng.uniform(-0.1, 0.1, (2, 200, mdp.PLAN_HORIZON))
     expected = mdp.follower_observation(own, followed, side, distance, angle,
                                         LIMITS.formation_speed, layout, previous,
-                                        LIMITS.sample_time, plan)
+                                        LIMITS.sample_time, plan, ahead)
     got = chain_tuning.follower_observation(
         *(torch.as_tensor(a) for a in (own, followed, side, distance, angle)),
         LIMITS.formation_speed, layout, torch.as_tensor(previous), LIMITS.sample_time,
-        torch.as_tensor(plan))
+        torch.as_tensor(plan), torch.as_tensor(ahead))
     np.testing.assert_allclose(got.numpy(), expected, rtol=0, atol=1e-9)
 
 
 def shipped_rollout(formation, dtype=torch.float64):
     layout = chain_tuning.model_follower_layout(MODELS)
     leader = load_actor(MODELS, 'leader', layout, LIMITS).module
-    followers = {role: chain_tuning.trainable_actor(load_actor(MODELS, role, layout, LIMITS))
-                 for role in chain_tuning.FOLLOWER_ROLES}
-    return chain_tuning.ChainRollout(formation, LIMITS, leader, followers, layout, dtype)
+    sources = {role: load_actor(MODELS, role, layout, LIMITS)
+               for role in chain_tuning.FOLLOWER_ROLES}
+    followers = {role: chain_tuning.trainable_actor(source) for role, source in sources.items()}
+    predictors = {role: chain_tuning.trainable_predictor(
+        source, followers[role].obs_scale, mdp.PLAN_HORIZON, LIMITS.follower_turn_rate_max)
+        for role, source in sources.items()}
+    return chain_tuning.ChainRollout(formation, LIMITS, leader, followers, layout, dtype,
+                                     predictors=predictors)
 
 
 def roll_as_the_evaluator(rollout, formation, goal, models):
@@ -116,6 +121,95 @@ def test_rollout_is_the_evaluators_run():
     assert float(loss) == pytest.approx(score, rel=1e-5)
 
 
+FOLLOWED_PLAN = 'relative_plan_slot_followed_plan'
+
+
+def planning_followers(source_models, seed=0):
+    """Both follower actors of ``source_models`` widened to FOLLOWED_PLAN, with predictors.
+
+    Random weights on the followed vessel's plan and in the predictors' last layer make the
+    plans steer the vessels behind.
+    """
+    torch.manual_seed(seed)
+    source_layout = chain_tuning.model_follower_layout(source_models)
+    followers, predictors = {}, {}
+    for role in chain_tuning.FOLLOWER_ROLES:
+        widened = chain_tuning.trainable_actor(
+            load_actor(source_models, role, source_layout, LIMITS), FOLLOWED_PLAN, 10.0)
+        predictor = PlanPredictor(widened.obs_scale, mdp.PLAN_HORIZON,
+                                  LIMITS.follower_turn_rate_max)
+        with torch.no_grad():
+            widened.net[0].weight[:, -mdp.PLAN_HORIZON:] = torch.randn(
+                widened.net[0].out_features, mdp.PLAN_HORIZON) * 0.2
+            predictor.net[-1].weight.normal_(0.0, 0.3)
+        followers[role], predictors[role] = widened, predictor
+    return followers, predictors
+
+
+def test_a_followed_plan_rollout_is_the_evaluators_run(tmp_path):
+    # Every follower predicts its own next turns and the vessel behind observes them: the
+    # torch rollout and the evaluator (the exported files' plan method) must agree.
+    followers, predictors = planning_followers(MODELS)
+    chain_tuning.export(followers, MODELS, str(tmp_path), {'test': True}, FOLLOWED_PLAN,
+                        predictors)
+    meta = json.loads((tmp_path / 'right.json').read_text())
+    assert meta['observation_layout']['name'] == FOLLOWED_PLAN
+    assert meta['plan_output']['horizon'] == mdp.PLAN_HORIZON
+    formation = load_formation(os.path.join(ROOT, 'params', 'formations', 'case3.yaml'))
+    goal = (50.0, 50.0)
+    leader = load_actor(MODELS, 'leader', FOLLOWED_PLAN, LIMITS).module
+    rollout = chain_tuning.ChainRollout(formation, LIMITS, leader, followers, FOLLOWED_PLAN,
+                                        torch.float64, predictors=predictors)
+    expected = roll_as_the_evaluator(rollout, formation, goal, str(tmp_path))[0]
+    # The same actors seeing the leader's plan in place of every follower's own move apart.
+    leaders_only = chain_tuning.ChainRollout(formation, LIMITS, leader, followers,
+                                             FOLLOWED_PLAN, torch.float64,
+                                             predictors=predictors)
+    leaders_only.followed_is_leader = torch.ones_like(leaders_only.followed_is_leader)
+    with torch.no_grad():
+        states, _ = leaders_only.run(
+            torch.as_tensor(formation.initial_state())[None],
+            torch.as_tensor(formation.topology().distance[1:])[None],
+            torch.as_tensor(formation.topology().angle[1:])[None],
+            torch.tensor([goal], dtype=torch.float64), len(expected) - 1, 5.0)
+    assert np.abs(states[-1, 0, 3:].numpy() - expected[-1, 3:]).max() > 1.0
+
+
+def test_the_plan_loss_scores_each_prediction_against_the_later_commands():
+    formation = load_formation(os.path.join(ROOT, 'params', 'formations', 'case2.yaml'))
+    followers, predictors = planning_followers(MODELS)
+    leader = load_actor(MODELS, 'leader', FOLLOWED_PLAN, LIMITS).module
+    rollout = chain_tuning.ChainRollout(formation, LIMITS, leader, followers, FOLLOWED_PLAN,
+                                        torch.float64, predictors=predictors)
+    rng = np.random.default_rng(3)
+    samples, copies, count = 12, 3, 4
+    horizon = mdp.PLAN_HORIZON
+    turn = torch.as_tensor(rng.uniform(-0.1, 0.1, (samples, copies, count)), dtype=torch.float32)
+    stepped = torch.ones(samples, copies)
+    stepped[8:, 1] = 0.0
+    # Perfect predictions: the commands of the next samples (beyond the run: anything).
+    perfect = torch.zeros(samples, copies, count, horizon)
+    for k in range(samples):
+        for j in range(horizon):
+            if k + 1 + j < samples:
+                perfect[k, :, :, j] = turn[k + 1 + j]
+    rollout.plan_records = list(zip(perfect, turn, stepped))
+    assert float(rollout.plan_loss()) == 0.0
+    # One wrong entry, by the bound, in a sample the copy still steps: one error of 1.
+    wrong = perfect.clone()
+    bound = LIMITS.follower_turn_rate_max
+    wrong[2, 0, 1, 3] += bound
+    rollout.plan_records = list(zip(wrong, turn, stepped))
+    scored = count * sum(float(stepped[k + 1 + j, c]) for k in range(samples)
+                         for j in range(horizon) for c in range(copies) if k + 1 + j < samples)
+    assert float(rollout.plan_loss()) == pytest.approx(1.0 / scored, rel=1e-6)
+    # ... and one about a sample the copy no longer steps costs nothing.
+    unscored = perfect.clone()
+    unscored[7, 1, 0, 2] += bound
+    rollout.plan_records = list(zip(unscored, turn, stepped))
+    assert float(rollout.plan_loss()) == 0.0
+
+
 @pytest.fixture(scope='module')
 def relative_models(tmp_path_factory):
     """Return a 'relative' actor set: the shipped one, or it without its plan inputs."""
@@ -127,11 +221,12 @@ def relative_models(tmp_path_factory):
         meta = json.loads(open(os.path.join(MODELS, f'{role}.json'), encoding='utf-8').read())
         module = torch.jit.load(os.path.join(MODELS, f'{role}.pt'))
         if role != 'leader':
-            state = dict(module.state_dict())
+            state = state_of(MODELS, role)
             state['net.0.weight'] = state['net.0.weight'][:, :layout.size]
             state['obs_scale'] = state['obs_scale'][:layout.size]
             module = torch.jit.script(ExportedActor.from_state_dict(state))
             meta['observation_layout'] = layout.as_dict()
+            meta.pop('plan_output', None)
         module.save(str(out / f'{role}.pt'))
         (out / f'{role}.json').write_text(json.dumps(meta))
     return str(out)
@@ -272,8 +367,11 @@ def tune(tmp_path, name, *overrides):
 
 
 def state_of(directory, role):
+    """Return the actor's tensors (without a plan predictor's) of a file in ``directory``."""
     layout = chain_tuning.model_follower_layout(str(directory))
-    return load_actor(str(directory), role, layout, LIMITS).module.state_dict()
+    state = load_actor(str(directory), role, layout, LIMITS).module.state_dict()
+    return {key.removeprefix('actor.'): value for key, value in state.items()
+            if not key.startswith('predictor.')}
 
 
 def test_short_run_exports_tuned_followers_and_the_same_leader(tmp_path):
@@ -292,7 +390,10 @@ def test_short_run_exports_tuned_followers_and_the_same_leader(tmp_path):
         assert meta['chain_tuning']['source'] == MODELS
         assert 'evaluation' not in meta and meta['training_config']['seed'] == 3
     history = np.load(tmp_path / 'checkpoints' / 'smoke' / 'history.npy')
-    assert history.shape == (4, 3) and np.isfinite(history).all()
+    # The plan loss follows the three columns where the followers predict their own turns.
+    planned = mdp.follower_layout(chain_tuning.model_follower_layout(MODELS))
+    assert history.shape == (4, 4 if planned.followed_plan_horizon else 3)
+    assert np.isfinite(history).all()
     written = report.plot_chain_runs([str(tmp_path / 'checkpoints' / 'smoke')],
                                      str(tmp_path / 'figures'), window=2)
     assert [os.path.basename(p) for p in written] == ['stage4_chain.png']

@@ -1,9 +1,9 @@
-"""Which leader plan a follower observes at a step, from the commands of the vessel ahead."""
+"""Which plans a follower observes at a step, from the commands of the vessel ahead."""
 
 import numpy as np
 import pytest
 from usv_formation import mdp
-from usv_policy.rollout import followed_plan
+from usv_policy.rollout import followed_own_plan, followed_plan
 
 HORIZON = mdp.PLAN_HORIZON
 LENGTH = mdp.PLAN_HORIZON + mdp.PLAN_RELAY
@@ -54,3 +54,31 @@ def test_a_chain_deeper_than_the_relay_holds_a_few_entries_then_falls_back():
     assert window.tolist() == PLAN[mdp.PLAN_RELAY + 1:].tolist() + [PLAN[-1]]
     with pytest.raises(ValueError, match=r'lacks 2 of the 10 entries for step 30'):
         followed_plan({step - 1: (origin - 1, PLAN)}, step, HORIZON, 1)
+
+
+OWN = np.arange(HORIZON, dtype=float) / 50.0
+
+
+def test_the_prediction_of_the_step_before_is_the_followed_vessels_plan():
+    # Made at step 6, the prediction is for steps 7 to 16: exactly the window of step 7.
+    own_plans = {6: OWN, 7: OWN + 1.0}
+    assert followed_own_plan(own_plans, 7, HORIZON, stale_after=1).tolist() == OWN.tolist()
+    # Timed out without the one of step 6: the one of step 5, a step later, its last held.
+    window = followed_own_plan({5: OWN}, 7, HORIZON, stale_after=1, older=True)
+    assert window.tolist() == OWN[1:].tolist() + [OWN[-1]]
+
+
+def test_without_a_prediction_of_the_step_before_the_leader_plan_stands_in():
+    # None: the caller observes the leader plan, as the evaluator does at the first step
+    # and behind the leader, which sends no prediction of its own.
+    assert followed_own_plan({0: OWN}, 0, HORIZON, stale_after=1) is None
+    assert followed_own_plan({4: np.zeros(0)}, 5, HORIZON, stale_after=1) is None
+    assert followed_own_plan({3: OWN}, 5, HORIZON, stale_after=1) is None
+    assert followed_own_plan({2: OWN}, 5, HORIZON, stale_after=1, older=True) is None
+
+
+def test_an_unusable_prediction_is_refused_with_the_reason():
+    with pytest.raises(ValueError, match='own plan: not finite'):
+        followed_own_plan({4: np.full(HORIZON, np.nan)}, 5, HORIZON, stale_after=1)
+    with pytest.raises(ValueError, match='own plan: 3 entries, the model observes 10'):
+        followed_own_plan({4: OWN[:3]}, 5, HORIZON, stale_after=1)

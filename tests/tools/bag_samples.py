@@ -94,7 +94,8 @@ def write_run_bag(path, formation, goal, states, storage='mcap', command_filter=
                 command = classes['cmd'](header=hdr(step), id=vessel.id, step=step,
                                          acceleration=0.0, turn_rate=math.radians(1.0),
                                          safe_fallback=kind == 'fallback',
-                                         leader_plan=np.zeros(0), leader_plan_step=0)
+                                         leader_plan=np.zeros(0), leader_plan_step=0,
+                                         own_plan=np.zeros(0))
                 raw = store.serialize_cdr(command, types['cmd'])
                 if kind == 'late':
                     late.append((conns[vessel.id][1], raw))

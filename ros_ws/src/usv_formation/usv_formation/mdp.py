@@ -62,6 +62,11 @@ class ObservationLayout:
         return sum(name.startswith('leader_plan_') for name in self.fields)
 
     @property
+    def followed_plan_horizon(self):
+        """How many of the followed vessel's coming turn commands are observed (0: none)."""
+        return sum(name.startswith('followed_plan_') for name in self.fields)
+
+    @property
     def observes_slot(self):
         """Whether the follower's required distance and formation angle are observed."""
         return 'required_distance_m' in self.fields
@@ -106,6 +111,11 @@ FOLLOWER_LAYOUTS['relative_plan_slot'] = ObservationLayout(
         'required_distance_m',          # d_req
         'required_angle_rad',           # theta_req
     ))
+FOLLOWER_LAYOUTS['relative_plan_slot_followed_plan'] = ObservationLayout(
+    'relative_plan_slot_followed_plan', 1, FOLLOWER_LAYOUTS['relative_plan_slot'].fields + tuple(
+        # The followed vessel's turn command of sample k + i (rad/s), i = 0 .. PLAN_HORIZON - 1:
+        # the leader's plan, or a follower's own prediction, made at sample k - 1.
+        f'followed_plan_turn_rate_{i}_rad_s' for i in range(PLAN_HORIZON)))
 
 
 def follower_layout(name):
@@ -161,13 +171,16 @@ def follower_errors(state_n, state_m, side, distance_req, angle_req):
 
 def follower_observation(state_n, state_m, side, distance_req, angle_req, formation_speed,
                          layout='paper', state_m_previous=None, sample_time=1.0,
-                         leader_plan=None):
+                         leader_plan=None, followed_own_plan=None):
     """Eq. (17) (layout ``'paper'``) or a named variant, shape ``(..., layout size)``.
 
     ``state_m_previous`` is the followed vessel's state one sample (``sample_time`` s)
     earlier, used by ``'relative_rate'`` only; ``None`` (no earlier sample) reads as no turn.
     ``leader_plan`` ``(..., PLAN_HORIZON)`` is the leader's turn commands from this sample
     on (:func:`leader_plan`), used by ``'relative_plan'`` only, which refuses to go without.
+    ``followed_own_plan`` ``(..., PLAN_HORIZON)`` is the followed vessel's turn commands
+    from this sample on (the leader's plan, or a follower's prediction of its own, made at
+    the sample before), for the layouts that observe it, which refuse to go without.
     """
     layout = follower_layout(layout)
     if layout.plan_horizon:
@@ -215,6 +228,11 @@ def follower_observation(state_n, state_m, side, distance_req, angle_req, format
         columns += list(np.moveaxis(leader_plan, -1, 0))
     if layout.observes_slot:
         columns += [np.asarray(distance_req, dtype=float), np.asarray(angle_req, dtype=float)]
+    if layout.followed_plan_horizon:
+        if followed_own_plan is None:
+            raise ValueError(f'follower layout {layout.name!r} observes the plan of the '
+                             'followed vessel, and none was given')
+        columns += list(np.moveaxis(np.asarray(followed_own_plan, dtype=float), -1, 0))
     shapes = {np.shape(column) for column in columns}
     if len(shapes) > 1:
         # Broadcasting costs more than the whole observation of one vessel (a policy node's

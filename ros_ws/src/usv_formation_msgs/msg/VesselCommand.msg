@@ -27,3 +27,10 @@ bool safe_fallback
 # Empty: no plan (other followers, or the safe command).
 float64[] leader_plan
 uint32 leader_plan_step
+
+# The sender's prediction of its own turn-rate commands [rad/s] for steps step + 1,
+# step + 2, ...: a follower whose model predicts them (layout
+# 'relative_plan_slot_followed_plan') sends it for the vessel behind, which observes it as
+# the followed vessel's plan. Empty: no prediction (the leader, whose leader_plan is its
+# own, other models, or the safe command).
+float64[] own_plan

@@ -79,6 +79,60 @@ class ExportedActor(nn.Module):
         return torch.cat([action[..., :-1], turn], dim=-1)
 
 
+class PlanPredictor(nn.Module):
+    """A follower's own turn commands at its next ``horizon`` samples, from its observation.
+
+    The vessel behind it observes this prediction as its followed vessel's plan, as every
+    follower observes the leader's. The last layer starts at zero: no plan, no change.
+    """
+
+    bound: float
+
+    def __init__(self, obs_scale, horizon, bound, hidden=128):
+        super().__init__()
+        self.register_buffer('obs_scale', obs_scale.detach().clone().float())
+        self.bound = float(bound)
+        self.net = nn.Sequential(nn.Linear(len(obs_scale), hidden), nn.ReLU(),
+                                 nn.Linear(hidden, hidden), nn.ReLU(),
+                                 nn.Linear(hidden, horizon))
+        nn.init.zeros_(self.net[-1].weight)
+        nn.init.zeros_(self.net[-1].bias)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """Raw observations ``(..., D)`` -> predicted turn commands ``(..., horizon)``, rad/s."""
+        return torch.tanh(self.net(obs * self.obs_scale)) * self.bound
+
+
+class PlanningActor(nn.Module):
+    """An :class:`ExportedActor` with a :class:`PlanPredictor`: ``forward`` and ``plan``."""
+
+    def __init__(self, actor, predictor):
+        super().__init__()
+        self.actor = actor
+        self.predictor = predictor
+
+    @classmethod
+    def from_state_dict(cls, state, bound):
+        """Rebuild the module from the ``state_dict()`` of a saved one; ``bound`` in rad/s."""
+        parts = {name: {key[len(name) + 1:]: value for key, value in state.items()
+                        if key.startswith(name + '.')} for name in ('actor', 'predictor')}
+        predicted = parts['predictor']
+        last = max(int(key.split('.')[1]) for key in predicted if key.startswith('net.'))
+        predictor = PlanPredictor(predicted['obs_scale'], predicted[f'net.{last}.bias'].numel(),
+                                  bound, predicted['net.0.bias'].numel())
+        predictor.load_state_dict(predicted)
+        return cls(ExportedActor.from_state_dict(parts['actor']), predictor)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """Map raw observations to physical actions, as :class:`ExportedActor`."""
+        return self.actor(obs)
+
+    @torch.jit.export
+    def plan(self, obs: torch.Tensor) -> torch.Tensor:
+        """Map raw observations to the vessel's predicted next turn commands, rad/s."""
+        return self.predictor(obs)
+
+
 def model_role(vessel_role):
     """Model file role for a vessel of ``vessel_role`` (Section 4.4 copying rule)."""
     if vessel_role not in ROLES:
@@ -123,6 +177,12 @@ class Actor:
             action = self.module(torch.from_numpy(observation))
         return action.numpy().astype(np.float64)
 
+    def plan(self, observation):
+        """Return the vessel's predicted turn commands at its next samples (rad/s)."""
+        with torch.no_grad():
+            plan = self.module.plan(torch.from_numpy(np.asarray(observation, np.float32)))
+        return plan.numpy().astype(np.float64)
+
 
 def _mismatch(path, field, found, expected):
     return ActorMetadataError(f'{path}: metadata field {field!r} is {found!r}, '
@@ -150,6 +210,12 @@ def validate_metadata(path, metadata, role, layout, bounds):
         for key, value in (('min', -bound), ('max', bound)):
             if not math.isclose(action.get(key, math.nan), value, rel_tol=1e-6, abs_tol=1e-9):
                 raise _mismatch(path, f'actions.{action["name"]}.{key}', action.get(key), value)
+    if layout.followed_plan_horizon:
+        plan = metadata.get('plan_output') or {}
+        wanted = {'horizon': layout.followed_plan_horizon, 'unit': 'rad/s'}
+        found = {key: plan.get(key) for key in wanted}
+        if found != wanted:
+            raise _mismatch(path, 'plan_output', found, wanted)
 
 
 def load_actor(models_dir, role, follower_layout, limits):
@@ -185,6 +251,10 @@ def load_actor(models_dir, role, follower_layout, limits):
         warnings.simplefilter('ignore', DeprecationWarning)
         module = torch.jit.load(path, map_location='cpu')
     module.eval()
+    if layout.followed_plan_horizon and not hasattr(module, 'plan'):
+        raise ActorMetadataError(f'{path}: layout {layout.name!r} needs a model that '
+                                 'predicts its own turn commands (a plan method); this one '
+                                 'has none')
     # One thread wherever an actor runs: a batch-1 forward pass gains nothing from more, and
     # the float32 summation order (so the last bits of an action) depends on the thread
     # count; with one thread the offline evaluator and the node graph are bit-identical.

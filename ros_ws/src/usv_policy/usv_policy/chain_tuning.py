@@ -42,12 +42,14 @@ import numpy as np
 import torch
 from usv_formation import formation as formation_lib, kinematics, mdp
 from usv_formation.formation import LEFT
-from usv_policy.actor import ExportedActor, load_actor
+from usv_policy.actor import ExportedActor, load_actor, PlanningActor, PlanPredictor
 from usv_policy.evaluate import model_follower_layout
 from usv_policy.train import (git_commit, load_config, run_command, seed_everything,
                               TrainingFormation)
 
 FOLLOWER_ROLES = ('left', 'right')
+# Adam's rate for the plan predictors, which start from nothing.
+PLAN_LR = 1e-3
 # What --resume may change of a checkpoint's config: where to export.
 EXPORT_OPTIONS = ('export_dir',)
 # Seconds a worker waits for the others at a collective before it gives up.
@@ -65,7 +67,11 @@ class ChainTuningConfig:
             A layout whose fields extend the source's (``'relative'`` ->
             ``'relative_plan'``) widens the actors' first layer with zero weights
             (:func:`trainable_actor`), the added inputs scaled by ``added_input_scale``
-            (the slot's distance and angle by :data:`SLOT_INPUT_SCALES` instead).
+            (the slot's distance and angle by :data:`SLOT_INPUT_SCALES` instead). A layout
+            that observes the followed vessel's plan (``'relative_plan_slot_followed_plan'``)
+            also trains a :class:`usv_policy.actor.PlanPredictor` per role, by its own Adam
+            (:data:`PLAN_LR`) on :meth:`ChainRollout.plan_loss`, and exports it in the
+            follower files (``plan``).
 
     Episodes (the names and meanings of :class:`usv_policy.train.TrainConfig`'s fields):
         formation, vessels: the formation rolled out and the vessel limits.
@@ -235,8 +241,12 @@ def follower_errors(state_n, state_m, side, distance_req, angle_req):
 
 
 def follower_observation(state_n, state_m, side, distance_req, angle_req, formation_speed,
-                         layout, state_m_previous, sample_time, leader_plan=None):
+                         layout, state_m_previous, sample_time, leader_plan=None,
+                         followed_own_plan=None):
     """:func:`usv_formation.mdp.follower_observation` in torch, for every layout.
+
+    ``followed_own_plan`` ``(..., F, PLAN_HORIZON)``: the followed vessels' turn commands from
+    this sample on (layouts that observe them).
 
     ``state_m_previous`` is the followed vessels' state one sample earlier (the start state
     itself at the first sample, which reads as no turn, as the batched env does);
@@ -271,6 +281,8 @@ def follower_observation(state_n, state_m, side, distance_req, angle_req, format
     if layout.observes_slot:
         columns += [torch.as_tensor(distance_req, dtype=distance_error.dtype),
                     torch.as_tensor(angle_req, dtype=distance_error.dtype)]
+    if layout.followed_plan_horizon:
+        columns += list(followed_own_plan.to(distance_error.dtype).unbind(-1))
     return torch.stack(torch.broadcast_tensors(*columns), dim=-1)
 
 
@@ -292,6 +304,10 @@ def trainable_actor(actor, layout=None, added_input_scale=1.0):
     """
     feedforward = actor.metadata.get('turn_rate_feedforward')
     state = actor.module.state_dict()
+    if 'plan_output' in actor.metadata:
+        # The actor's part of a file that also predicts its own turns (PlanningActor).
+        state = {key.removeprefix('actor.'): value for key, value in state.items()
+                 if key.startswith('actor.')}
     if layout is not None and layout != actor.layout.name:
         fields = mdp.follower_layout(layout).fields
         old = actor.layout.size
@@ -310,6 +326,21 @@ def trainable_actor(actor, layout=None, added_input_scale=1.0):
     return module
 
 
+def trainable_predictor(actor, obs_scale, horizon, bound):
+    """Return a trainable :class:`PlanPredictor` for a loaded actor's role.
+
+    The source file's own where it has one (``plan_output``), so that a run from plan
+    models goes on from their predictions; else a new one, which predicts nothing yet.
+    """
+    if 'plan_output' in actor.metadata:
+        module = PlanningActor.from_state_dict(actor.module.state_dict(),
+                                               actor.metadata['plan_output']['bound']).predictor
+    else:
+        module = PlanPredictor(obs_scale, horizon, bound)
+    module.train()
+    return module
+
+
 class ChainRollout:
     """Differentiable rollouts of one formation with every follower's actor in the loop.
 
@@ -322,11 +353,18 @@ class ChainRollout:
         dtype: torch dtype of the rollout.
         state_grad_clip: > 0: the norm each rollout's state gradient is clipped to at every
             sample on the backward pass (``ChainTuningConfig.state_grad_clip``).
+        predictors: for a layout that observes the followed vessel's plan,
+            ``{'left': f, 'right': f}``: each follower's prediction of its own next turn
+            commands from its observation (:class:`usv_policy.actor.PlanPredictor`, or a
+            loaded file's ``plan`` method).
     """
 
     def __init__(self, formation, limits, leader, followers, layout, dtype=torch.float32,
-                 state_grad_clip=0.0):
+                 state_grad_clip=0.0, predictors=None):
         topology = formation.topology()
+        self.predictors = predictors
+        self.followed_plan_horizon = mdp.follower_layout(layout).followed_plan_horizon
+        self.plan_records = []
         self.limits = limits
         self.leader = leader
         self.followers = followers
@@ -336,6 +374,9 @@ class ChainRollout:
         self.state_grad_clip = state_grad_clip
         self.follower_index = torch.as_tensor(topology.follower_index)
         self.followed = torch.as_tensor(topology.followed[topology.follower_index])
+        column = {int(n): c for c, n in enumerate(topology.follower_index)}
+        self.followed_is_leader = (self.followed == 0)[None, :, None]
+        self.followed_column = torch.as_tensor([column.get(int(m), 0) for m in self.followed])
         side = topology.side[topology.follower_index]
         self.side = torch.as_tensor(side, dtype=dtype)
         # Each actor sees only its own side's followers; ``unsort`` restores formation order.
@@ -348,22 +389,64 @@ class ChainRollout:
                                   dtype=dtype)
             for name in ('accel_max', 'turn_rate_max', 'speed_min', 'speed_max')})
 
-    def actions(self, state, previous, distance, angle, goal, leader_plan=None):
+    def actions(self, state, previous, distance, angle, goal, leader_plan=None,
+                followed_own_plan=None):
         """``(accel, turn_rate)``, each ``(K, N)``, of every vessel at this sample.
 
-        ``leader_plan`` ``(K, PLAN_HORIZON)``: the leader's commands from this sample on.
+        ``leader_plan`` ``(K, PLAN_HORIZON)``: the leader's commands from this sample on;
+        ``followed_own_plan`` ``(K, F, PLAN_HORIZON)``: the followed vessels'. With predictors,
+        each follower's prediction of its own next commands is left in ``self.prediction``.
         """
         own = state[:, self.follower_index]
         followed = state[:, self.followed]
         observation = follower_observation(
             own, followed, self.side, distance, angle, self.limits.formation_speed,
             self.layout, previous[:, self.followed], self.limits.sample_time,
-            None if leader_plan is None else leader_plan[:, None])
+            None if leader_plan is None else leader_plan[:, None], followed_own_plan)
         observation = observation.float()
         action = torch.cat([self.followers[role](observation[:, rows])
                             for role, rows in self.by_side.items()], 1)[:, self.unsort]
+        if self.followed_plan_horizon:
+            # Trained on its own loss only: the observation it sees carries no gradient.
+            seen = observation.detach()
+            self.prediction = torch.cat([self.predictors[role](seen[:, rows])
+                                         for role, rows in self.by_side.items()],
+                                        1)[:, self.unsort]
         action = action.to(self.dtype)
         return self.with_leader(state, goal, action[..., 0], action[..., 1], leader_plan)
+
+    def followed_own_plans(self, leader_plan, own_plans, rows):
+        """Return the followed vessels' plans ``(R, F, H)`` at this sample for the copies ``rows``.
+
+        Behind the leader its plan; behind a follower that follower's prediction of the
+        previous sample (``own_plans`` ``(K, F, H)``, ``None`` at the first sample, where the
+        leader's plan stands in for every vessel's).
+        """
+        horizon = self.followed_plan_horizon
+        leader = leader_plan[:, None, :horizon].expand(-1, len(self.followed), -1)
+        if own_plans is None:
+            return leader
+        return torch.where(self.followed_is_leader, leader,
+                           own_plans[rows][:, self.followed_column].to(leader.dtype))
+
+    def plan_loss(self, total=None):
+        """Mean squared error (in units of the turn-rate bound) of the last run's plans.
+
+        A prediction made at sample ``k`` is scored against the follower's commands at
+        samples ``k + 1`` to ``k + H`` that its copy still steps. ``total``: as in
+        :func:`chain_loss`.
+        """
+        prediction, turn, stepped = (torch.stack(x) for x in zip(*self.plan_records))
+        bound = float(self.bounds.turn_rate_max[1])
+        error, count = prediction.new_zeros(()), prediction.new_zeros(())
+        for j in range(min(self.followed_plan_horizon, len(turn) - 1)):
+            later = slice(1 + j, None)
+            weight = stepped[later][..., None]
+            difference = (prediction[:len(turn) - 1 - j, ..., j] - turn[later]) / bound
+            error = error + (difference ** 2 * weight).sum()
+            count = count + weight.sum() * difference.shape[-1]
+        count = count.detach()
+        return error / (count if total is None else total(count)).clamp(min=1.0)
 
     def with_leader(self, state, goal, follower_accel, follower_turn_rate, leader_plan=None):
         """Prepend the (untrained) leader's action to the followers' ``(K, F)`` actions.
@@ -407,16 +490,29 @@ class ChainRollout:
         first comes within ``goal_tolerance`` of its goal (where the evaluator stops) and 0
         after it. Only the copies still counting are stepped: the others keep their last
         state, which no loss sees, and so cost nothing (30 % of a training batch's samples).
+        ``commands`` then holds every sample's ``(accel, turn_rate)`` of the copies stepped,
+        and ``plan_records`` what :meth:`plan_loss` scores.
         """
         states, active = [state], [torch.ones(state.shape[0], dtype=self.dtype)]
         previous = state
         plans = (self.leader_plans(state[:, 0], goal, steps + self.plan_horizon)
                  if self.plan_horizon else None)
+        own_plans, self.plan_records, self.commands = None, [], []
         for sample in range(steps):
             rows = torch.nonzero(active[-1]).flatten()
             plan = None if plans is None else plans[rows, sample:sample + self.plan_horizon]
+            ahead = (self.followed_own_plans(plan, own_plans, rows)
+                     if self.followed_plan_horizon else None)
             accel, turn_rate = self.actions(state[rows], previous[rows], distance[rows],
-                                            angle[rows], goal[rows], plan)
+                                            angle[rows], goal[rows], plan, ahead)
+            self.commands.append((accel, turn_rate))
+            if self.followed_plan_horizon:
+                made = self.prediction.new_zeros(state.shape[0], *self.prediction.shape[1:])
+                made = made.index_copy(0, rows, self.prediction)
+                turn = turn_rate.new_zeros(state.shape[0], turn_rate.shape[1] - 1)
+                turn = turn.index_copy(0, rows, turn_rate[:, 1:].detach())
+                own_plans = made.detach().to(self.dtype)
+                self.plan_records.append((made.float(), turn.float(), active[-1].float()))
             previous, state = state, state.index_copy(
                 0, rows, step(state[rows], accel, turn_rate, self.bounds,
                               self.limits.sample_time))
@@ -521,8 +617,11 @@ def draw_episodes(envs):
             torch.as_tensor(env.goal, dtype=torch.float32))
 
 
-def export(followers, source, out_dir, record, layout):
-    """Write the tuned follower actors (``layout``) and the source's leader to ``out_dir``."""
+def export(followers, source, out_dir, record, layout, predictors=None):
+    """Write the tuned follower actors (``layout``) and the source's leader to ``out_dir``.
+
+    With ``predictors`` each follower file also carries its plan predictor (``plan``).
+    """
     os.makedirs(out_dir, exist_ok=True)
     if os.path.abspath(source) != os.path.abspath(out_dir):
         for suffix in ('.pt', '.json'):
@@ -532,7 +631,10 @@ def export(followers, source, out_dir, record, layout):
         with warnings.catch_warnings():
             # TorchScript is deprecated in torch 2.13 but is the format the nodes load.
             warnings.simplefilter('ignore', DeprecationWarning)
-            scripted = torch.jit.script(followers[role].eval())
+            module = followers[role].eval()
+            if predictors:
+                module = PlanningActor(module, predictors[role].eval())
+            scripted = torch.jit.script(module)
         scripted.save(os.path.join(out_dir, f'{role}.pt'))
         with open(os.path.join(source, f'{role}.json'), encoding='utf-8') as stream:
             meta = json.load(stream)
@@ -545,6 +647,11 @@ def export(followers, source, out_dir, record, layout):
         meta['git_commit'] = git_commit()
         meta['torch_version'] = torch.__version__
         meta['chain_tuning'] = record
+        if predictors:
+            # A prediction made at step k is for steps k + 1 to k + horizon.
+            meta['plan_output'] = {'horizon': mdp.follower_layout(layout).followed_plan_horizon,
+                                   'unit': 'rad/s', 'bound': predictors[role].bound,
+                                   'first_step': 'next'}
         with open(os.path.join(out_dir, f'{role}.json'), 'w', encoding='utf-8') as stream:
             json.dump(meta, stream, indent=2)
             stream.write('\n')
@@ -719,19 +826,26 @@ def tune(config, checkpoint, group):
     source_layout = model_follower_layout(config.init_from)
     layout = config.follower_layout or source_layout
     leader = load_actor(config.init_from, 'leader', source_layout, limits).module
-    followers = {role: trainable_actor(load_actor(config.init_from, role, source_layout, limits),
-                                       layout, config.added_input_scale)
+    sources = {role: load_actor(config.init_from, role, source_layout, limits)
+               for role in FOLLOWER_ROLES}
+    followers = {role: trainable_actor(sources[role], layout, config.added_input_scale)
                  for role in FOLLOWER_ROLES}
     parameters = [p for role in FOLLOWER_ROLES for p in followers[role].parameters()]
     optimizer = torch.optim.Adam(parameters, lr=config.lr)
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, config.iterations)
+    horizon = mdp.follower_layout(layout).followed_plan_horizon
+    predictors = {role: trainable_predictor(sources[role], followers[role].obs_scale, horizon,
+                                            limits.follower_turn_rate_max)
+                  for role in FOLLOWER_ROLES} if horizon else {}
+    plan_parameters = [p for predictor in predictors.values() for p in predictor.parameters()]
+    plan_optimizer = torch.optim.Adam(plan_parameters, lr=PLAN_LR) if horizon else None
 
     # Episodes: the trainer's env (goals, slots and start offsets) with this stage's options.
     formation = formation_lib.load_formation(config.formation)
     # The env draws the episodes; its observations go unused, so any layout it computes does.
     envs = TrainingFormation(episode_options(config, 'paper'), formation, limits, rng)
     rollout = ChainRollout(formation, limits, leader, followers, layout,
-                           state_grad_clip=config.state_grad_clip)
+                           state_grad_clip=config.state_grad_clip, predictors=predictors)
     validation = None
     if config.validation_envs and lead:
         validation = draw_episodes(TrainingFormation(
@@ -754,6 +868,10 @@ def tune(config, checkpoint, group):
     if checkpoint is not None:
         for role in FOLLOWER_ROLES:
             followers[role].load_state_dict(checkpoint[role])
+            if horizon:
+                predictors[role].load_state_dict(checkpoint['predictors'][role])
+        if horizon:
+            plan_optimizer.load_state_dict(checkpoint['plan_optimizer'])
         optimizer.load_state_dict(checkpoint['optimizer'])
         schedule.load_state_dict(checkpoint['schedule'])
         rng.bit_generator.state = checkpoint['numpy_rng']
@@ -779,6 +897,10 @@ def tune(config, checkpoint, group):
                  'env_rng': envs.env._rng.bit_generator.state,
                  'validations': validations, 'best': best,
                  **{role: followers[role].state_dict() for role in FOLLOWER_ROLES}}
+        if horizon:
+            state['predictors'] = {role: predictors[role].state_dict()
+                                   for role in FOLLOWER_ROLES}
+            state['plan_optimizer'] = plan_optimizer.state_dict()
         tmp = os.path.join(run_dir, 'latest.pt.tmp')
         torch.save(state, tmp)
         os.replace(tmp, os.path.join(run_dir, 'latest.pt'))
@@ -793,13 +915,23 @@ def tune(config, checkpoint, group):
         loss, distance_error, angle_error, active = batch_loss(rollout, part, config,
                                                                group.total)
         optimizer.zero_grad()
-        loss.backward()
+        if horizon:
+            plan_optimizer.zero_grad()
+            plan_loss = rollout.plan_loss(group.total)
+            (loss + plan_loss).backward()
+            group.sum_gradients(plan_parameters)
+            torch.nn.utils.clip_grad_norm_(plan_parameters, config.grad_clip)
+            plan_optimizer.step()
+        else:
+            loss.backward()
         group.sum_gradients(parameters)
         torch.nn.utils.clip_grad_norm_(parameters, config.grad_clip)
         optimizer.step()
         schedule.step()
         history.append(summarize_batch(loss, distance_error, angle_error, active, config,
                                        group.total))
+        if horizon:
+            history[-1].append(float(group.total(plan_loss.detach())))
         elapsed = elapsed_before + time.time() - t0
         done = iteration + 1
         if not lead:
@@ -818,11 +950,13 @@ def tune(config, checkpoint, group):
             print(f'iteration {done}/{config.iterations} loss {recent[:, 0].mean():.3f} '
                   f'derr {recent[:, 1].mean():.2f}m aerr {recent[:, 2].mean():.2f}deg '
                   f'elapsed {elapsed:.0f}s eta {per_iteration * (config.iterations - done):.0f}s'
+                  + (f' plan {recent[:, 3].mean():.4f}' if horizon else '')
                   + selected, flush=True)
     if not lead:
         return None
     elapsed = elapsed_before + time.time() - t0
-    # One row per iteration: loss, mean |d err| (m), mean |angle err| (deg); usv_policy.report.
+    # One row per iteration: loss, mean |d err| (m), mean |angle err| (deg) (usv_policy.report)
+    # and, for a layout that observes the followed vessel's plan, the plan loss.
     np.save(os.path.join(run_dir, 'history.npy'), np.array(history))
     record = {'config': dataclasses.asdict(config), 'iterations': config.iterations,
               'wall_time_s': round(elapsed, 1),
@@ -833,7 +967,7 @@ def tune(config, checkpoint, group):
             followers[role].load_state_dict(best['followers'][role])
         record['validation'] = {'exported_iteration': best['iteration'],
                                 'exported_loss': best['loss'], 'scores': validations}
-    export(followers, config.init_from, config.export_dir, record, layout)
+    export(followers, config.init_from, config.export_dir, record, layout, predictors)
     print(f'done in {elapsed:.0f} s; exported {config.export_dir}'
           + (f' (iteration {best["iteration"]}, validation loss {best["loss"]:.3f})'
              if best['followers'] is not None else ''), flush=True)

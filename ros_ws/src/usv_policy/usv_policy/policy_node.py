@@ -26,6 +26,14 @@ same the plan is exact whatever its age, so this changes no command; for the fir
 plan comes (the followed vessel's node may start later), the node waits without falling
 back, as a vessel that has not joined yet.
 
+Followed vessel's plan (layout ``'relative_plan_slot_followed_plan'``): such a follower's
+model also predicts its own turn commands for the next ``mdp.PLAN_HORIZON`` steps, which it
+sends with its command of step ``k`` (``own_plan``, for steps ``k + 1`` on); the vessel behind
+it observes the prediction that came with the same command as its leader plan (that of step
+``k - 1``, so exactly the window of step ``k``), and the leader plan in its place where that
+command carries none: behind the leader, and at the first step, as the offline evaluator
+does (``rollout.followed_own_plan``).
+
 Degraded inputs: when the followed state of step ``k`` (or the plan) has not come
 ``pair_timeout`` wall seconds after the own state, the newest one is used if it is at most
 ``stale_after`` samples old (a plan may lack at most that many entries, its last one held);
@@ -71,13 +79,16 @@ class VesselController:
         self.limits = limits
         self.follower_layout = None
         self._planner = mdp.LeaderPlanner(limits, mdp.PLAN_HORIZON + mdp.PLAN_RELAY)
-        # Leader plan entries the follower actor observes (0: none).
-        self.plan_horizon = 0
+        # Leader plan entries the follower actor observes (0: none), and those of the
+        # followed vessel's own plan.
+        self.plan_horizon = self.followed_plan_horizon = 0
         if kind == 'ddpg':
             from usv_policy.evaluate import model_follower_layout
 
             self.follower_layout = model_follower_layout(models_dir)
-            self.plan_horizon = mdp.follower_layout(self.follower_layout).plan_horizon
+            layout = mdp.follower_layout(self.follower_layout)
+            self.plan_horizon = layout.plan_horizon
+            self.followed_plan_horizon = layout.followed_plan_horizon
 
     def prepare(self, role):
         """Load (once per process) the actor of ``role``; raises on a missing/bad model."""
@@ -93,14 +104,17 @@ class VesselController:
         return _ACTORS[key]
 
     def command(self, role, own, followed=None, followed_previous=None, goal=None, slot=None,
-                leader_plan=None):
-        """``(accel, turn_rate)`` of a vessel of ``role`` at this sample."""
+                leader_plan=None, followed_own_plan=None, own_plan=None):
+        """``(accel, turn_rate)`` of a vessel of ``role`` at this sample.
+
+        ``followed_own_plan`` and ``own_plan``: as in :func:`usv_policy.rollout.vessel_command`.
+        """
         if self.kind == 'ddpg':
             from usv_policy.rollout import vessel_command
 
             return vessel_command(self.prepare(role), role, own, followed, goal, slot,
                                   self.limits, self.follower_layout, followed_previous,
-                                  leader_plan)
+                                  leader_plan, followed_own_plan, own_plan)
         if role == LEADER:
             return 0.0, float(classical.leader_action(own, np.asarray(goal), self.limits))
         accel, turn_rate = classical.follower_action(
@@ -197,6 +211,7 @@ class PolicyNode(Node):
         self.own = {}
         self.followed = {}
         self.plans = {}
+        self.own_plans = {}
         self.follow_id = None
         self.commands_sent = 0
         self._degraded = None
@@ -334,6 +349,7 @@ class PolicyNode(Node):
                 self._plan_sub = None
             self.followed = {}
             self.plans = {}
+            self.own_plans = {}
             self._plan_seen = False
             self.follow_id = follow
             if follow:
@@ -374,6 +390,7 @@ class PolicyNode(Node):
         if msg.id != self.follow_id:
             return
         self.plans[msg.step] = (msg.leader_plan_step, np.array(msg.leader_plan, dtype=float))
+        self.own_plans[msg.step] = np.array(msg.own_plan, dtype=float)
         self._plan_seen = True
         # The command of step k - 1 is the one a follower waits for at step k.
         pending = [step for step in self.own if step > self.answered]
@@ -406,6 +423,24 @@ class PolicyNode(Node):
             return None, None, f'leader plan from {self.follow_id}: {error}'
         return received, window, None
 
+    def _followed_own_plan(self, step, timed_out, leader_window):
+        """``(window, reason)``: the followed vessel's own plan for ``step``, or the leader's.
+
+        Taken from the command the leader plan came with (``rollout.followed_own_plan``);
+        where that carries none, the leader plan ``leader_window`` stands in, as offline.
+        """
+        from usv_policy.rollout import followed_own_plan
+
+        try:
+            window = followed_own_plan(self.own_plans, step,
+                                       self.controller.followed_plan_horizon,
+                                       self.params.values['stale_after'], timed_out)
+        except ValueError as error:
+            return None, f'plan of {self.follow_id}: {error}'
+        if window is None:
+            window = leader_window[:self.controller.followed_plan_horizon]
+        return window, None
+
     def _on_pair_timeout(self):
         self._pair_timer.cancel()
         pending = [step for step in self.own if step > self.answered]
@@ -419,7 +454,7 @@ class PolicyNode(Node):
         own, stamp = self.own[step]
         role = graph.ROLE_NAMES[assignment.role]
         reason = None
-        followed = previous = goal = slot = plan = received = None
+        followed = previous = goal = slot = plan = received = ahead = own_plan = None
         if not np.isfinite(own).all():
             reason = 'own state is not finite'
         elif self._controller_error:
@@ -454,18 +489,23 @@ class PolicyNode(Node):
                 if received is None and reason is None:
                     self._wait_for(step)
                     return
+            if reason is None and self.controller.followed_plan_horizon:
+                ahead, reason = self._followed_own_plan(step, timed_out, plan)
+                own_plan = []
         if reason is None:
             try:
                 accel, turn_rate = self.controller.command(role, own, followed, previous, goal,
-                                                           slot, plan)
+                                                           slot, plan, ahead, own_plan)
                 if role == LEADER:
                     received = (step, self.controller.leader_plan(own, goal))
             except (ValueError, RuntimeError) as error:
                 reason = f'controller failed: {error}'
         if reason is None and not (math.isfinite(accel) and math.isfinite(turn_rate)):
             reason = 'controller gave a non-finite action'
+        if reason is None and own_plan and not np.isfinite(own_plan[0]).all():
+            reason = 'controller gave a non-finite plan'
         if reason is not None:
-            received = None
+            received = own_plan = None
             accel, turn_rate = self.controller.safe_command(role, own)
             if self._degraded is None:
                 self.get_logger().warning(
@@ -474,15 +514,21 @@ class PolicyNode(Node):
         elif self._degraded is not None:
             self.get_logger().info(f'{self.vessel_id} step {step}: inputs recovered')
         self._degraded = reason
-        self._publish(step, stamp, accel, turn_rate, reason is not None, received)
+        self._publish(step, stamp, accel, turn_rate, reason is not None, received,
+                      own_plan[0] if own_plan else None)
 
-    def _publish(self, step, stamp, accel, turn_rate, safe, plan):
-        """Send the command of ``step``; ``plan``: ``(origin step, entries)`` or ``None``."""
+    def _publish(self, step, stamp, accel, turn_rate, safe, plan, own_plan=None):
+        """Send the command of ``step``; ``plan``: ``(origin step, entries)`` or ``None``.
+
+        ``own_plan``: this vessel's predicted turn commands from step ``step + 1`` on.
+        """
         msg = VesselCommand(id=self.vessel_id, step=step, acceleration=float(accel),
                             turn_rate=float(turn_rate), safe_fallback=safe)
         if plan is not None:
             msg.leader_plan_step = int(plan[0])
             msg.leader_plan = [float(v) for v in plan[1]]
+        if own_plan is not None:
+            msg.own_plan = [float(v) for v in own_plan]
         msg.header.stamp = stamp
         msg.header.frame_id = 'map'
         self._cmd_pub.publish(msg)
@@ -491,7 +537,7 @@ class PolicyNode(Node):
         self.answered = step
         self._waiting_for = None
         self._pair_timer.cancel()
-        for store in (self.own, self.followed, self.plans):
+        for store in (self.own, self.followed, self.plans, self.own_plans):
             for old in [s for s in store if s < step - 1]:
                 del store[old]
 

@@ -20,7 +20,7 @@ from usv_policy.actor import load_actors
 
 def vessel_command(actor, role, own_state, followed_state=None, goal=None, slot=None,
                    limits=None, follower_layout='paper', followed_previous=None,
-                   leader_plan=None):
+                   leader_plan=None, followed_own_plan=None, own_plan=None):
     """One vessel's ``(accel, turn_rate)`` for this sample.
 
     Args:
@@ -36,6 +36,11 @@ def vessel_command(actor, role, own_state, followed_state=None, goal=None, slot=
             (layout ``'relative_rate'``).
         leader_plan: ``(PLAN_HORIZON,)`` the leader's turn commands from this sample on
             (:func:`usv_formation.mdp.leader_plan`; layout ``'relative_plan'``).
+        followed_own_plan: ``(PLAN_HORIZON,)`` the followed vessel's turn commands from
+            this sample on (layouts that observe them): the leader's plan, or a follower's
+            prediction of its own (:meth:`usv_policy.actor.Actor.plan`).
+        own_plan: a list, for those layouts: receives this vessel's prediction of its own
+            turn commands at its next samples, for the vessel behind it.
 
     Returns:
         ``(accel, turn_rate)`` as floats; the leader's acceleration is 0.
@@ -48,8 +53,10 @@ def vessel_command(actor, role, own_state, followed_state=None, goal=None, slot=
         np.asarray(own_state), np.asarray(followed_state), SIDE_OF_ROLE[role], distance,
         angle, limits.formation_speed, follower_layout,
         None if followed_previous is None else np.asarray(followed_previous),
-        limits.sample_time, leader_plan)
+        limits.sample_time, leader_plan, followed_own_plan)
     accel, turn_rate = actor(observation)
+    if own_plan is not None:
+        own_plan.append(actor.plan(observation))
     return float(accel), float(turn_rate)
 
 
@@ -64,6 +71,9 @@ class DdpgController:
         self.limits = limits
         self.follower_layout = follower_layout
         self.plan_horizon = mdp.follower_layout(follower_layout).plan_horizon
+        self.followed_plan_horizon = mdp.follower_layout(follower_layout).followed_plan_horizon
+        # Each follower's prediction of its own commands, made at the previous sample.
+        self._own_plans = {}
         self.actors = load_actors(models_dir, follower_layout, limits)
         self._planner = mdp.LeaderPlanner(limits)
         self._followed = [None if v.role == LEADER else formation.index(v.follow)
@@ -83,14 +93,26 @@ class DdpgController:
         if self.plan_horizon:
             plan = self._planner.plan(leader_law(self.actors[LEADER], goal), state[0],
                                       tuple(goal))
+        if previous is None:
+            self._own_plans = {}
+        own_plans = {}
         for i, vessel in enumerate(self.formation.vessels):
             m = self._followed[i]
             followed = None if m is None else state[m]
             followed_previous = None if m is None or previous is None else previous[m]
+            ahead, own = None, None
+            if m is not None and self.followed_plan_horizon:
+                # Behind the leader its plan; behind a follower that one's prediction of the
+                # previous sample, the leader's plan standing in at the first sample.
+                ahead = self._own_plans.get(m, plan[:self.followed_plan_horizon])
+                own = []
             accel[i], turn_rate[i] = vessel_command(
                 self.actors[vessel.role], vessel.role, state[i], followed, goal,
                 (vessel.distance, vessel.angle), self.limits, self.follower_layout,
-                followed_previous, plan)
+                followed_previous, plan, ahead, own)
+            if own:
+                own_plans[i] = own[0]
+        self._own_plans = own_plans
         return accel, turn_rate
 
 
@@ -141,6 +163,36 @@ def followed_plan(plans, step, horizon, stale_after, older=False):
             f'{step}, more than stale_after (is this vessel more than {mdp.PLAN_RELAY} ranks '
             'behind the leader?)')
     return received, window
+
+
+def followed_own_plan(own_plans, step, horizon, stale_after, older=False):
+    """Return the followed vessel's own plan a follower observes at ``step``, or ``None``.
+
+    ``own_plans`` maps the step ``j`` of each command received from the followed vessel to
+    the prediction of its own turn commands at steps ``j + 1`` on that it carried (empty:
+    none). The command is the one :func:`followed_plan` takes the leader plan from (of step
+    ``step - 1``; with ``older``, the newest earlier one within ``stale_after`` steps).
+    ``None`` (the vessel ahead sends no prediction, as the leader, or only one made at this
+    step, as at the first step): the caller observes the leader plan in its place, as
+    :class:`DdpgController` does.
+
+    Raises:
+        ValueError: the prediction is too short or not finite; the message says which.
+    """
+    made = step - 1 if step - 1 in own_plans else None
+    if made is None and older:
+        made = max((s for s in own_plans if s < step - 1 and step - 1 - s <= stale_after),
+                   default=None)
+    if made is None or not len(own_plans[made]):
+        return None
+    try:
+        # At most stale_after entries short (the age of the prediction), its last one held.
+        window, _ = mdp.plan_window(own_plans[made], made + 1, step, horizon)
+    except ValueError as error:
+        raise ValueError(f'own plan: {error}') from None
+    if not np.isfinite(window).all():
+        raise ValueError('own plan: not finite')
+    return window
 
 
 def run_formation(formation, goal, controller, limits, max_steps, goal_tolerance=5.0):
