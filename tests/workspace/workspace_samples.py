@@ -27,6 +27,7 @@ MESSAGES = {
     'usv_formation_msgs/msg/VesselCommand': {
         'header': HEADER, 'id': 'usv2', 'step': 42, 'acceleration': -0.5, 'turn_rate': 0.125,
         'safe_fallback': True, 'leader_plan': [0.0625, -0.03125, 0.0], 'leader_plan_step': 40,
+        'own_plan': [0.015625, -0.0078125],
     },
     'usv_formation_msgs/msg/FormationAssignment': ASSIGNMENT_LEFT,
     'usv_formation_msgs/msg/FormationRoster': {
