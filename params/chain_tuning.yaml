@@ -44,6 +44,8 @@ iterations: 1800           # session 18: 2400 with the followed vessel's plan (0
 lr: 1.0e-4                 # Adam, cosine decay to 0
 grad_clip: 1.0
 state_grad_clip: 1.0       # clip each rollout's state gradient to this norm at every sample (0: off)
+plan_lr: 1.0e-3            # Adam's rate for the followers' plan predictors (their own loss)
+plan_hidden: 128           # units in each of a plan predictor's two hidden layers
 
 # Selection: the followers of the lowest loss on a fixed validation batch are exported
 validation_envs: 0         # episodes of that batch; 0: off, the last iteration is exported

@@ -408,8 +408,12 @@ def test_selection_exports_the_followers_of_the_best_validation_score(tmp_path):
     scores = dict(record['validation']['scores'])
     assert sorted(scores) == [0, 2, 4]
     assert record['validation']['exported_iteration'] == min(scores, key=scores.get) == 0
+    layout = chain_tuning.model_follower_layout(MODELS)
     for role in chain_tuning.FOLLOWER_ROLES:
-        tuned, source = state_of(tmp_path / 'wild', role), state_of(MODELS, role)
+        # The whole file, a plan predictor's tensors too: those of the selected iteration.
+        tuned, source = (load_actor(str(directory), role, layout, LIMITS).module.state_dict()
+                         for directory in (tmp_path / 'wild', MODELS))
+        assert tuned.keys() == source.keys()
         for key in source:
             torch.testing.assert_close(tuned[key], source[key], rtol=0, atol=0)
 

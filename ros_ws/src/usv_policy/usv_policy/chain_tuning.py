@@ -48,8 +48,6 @@ from usv_policy.train import (git_commit, load_config, run_command, seed_everyth
                               TrainingFormation)
 
 FOLLOWER_ROLES = ('left', 'right')
-# Adam's rate for the plan predictors, which start from nothing.
-PLAN_LR = 1e-3
 # What --resume may change of a checkpoint's config: where to export.
 EXPORT_OPTIONS = ('export_dir',)
 # Seconds a worker waits for the others at a collective before it gives up.
@@ -69,9 +67,10 @@ class ChainTuningConfig:
             (:func:`trainable_actor`), the added inputs scaled by ``added_input_scale``
             (the slot's distance and angle by :data:`SLOT_INPUT_SCALES` instead). A layout
             that observes the followed vessel's plan (``'relative_plan_slot_followed_plan'``)
-            also trains a :class:`usv_policy.actor.PlanPredictor` per role, by its own Adam
-            (:data:`PLAN_LR`) on :meth:`ChainRollout.plan_loss`, and exports it in the
-            follower files (``plan``).
+            also trains a :class:`usv_policy.actor.PlanPredictor` per role (``plan_hidden``
+            units in each of its two hidden layers), by its own Adam at ``plan_lr`` on
+            :meth:`ChainRollout.plan_loss`, and exports it in the follower files (``plan``);
+            it goes on from the source's where the source files have one.
 
     Episodes (the names and meanings of :class:`usv_policy.train.TrainConfig`'s fields):
         formation, vessels: the formation rolled out and the vessel limits.
@@ -162,6 +161,8 @@ class ChainTuningConfig:
     lr: float = 3.0e-5
     grad_clip: float = 1.0
     state_grad_clip: float = 0.0
+    plan_lr: float = 1.0e-3
+    plan_hidden: int = 128
     validation_envs: int = 0
     validation_seed: int = 0
     validate_every: int = 50
@@ -206,6 +207,8 @@ class ChainTuningConfig:
              or self.follower_layout in mdp.FOLLOWER_LAYOUTS,
              f"'' or one of {sorted(mdp.FOLLOWER_LAYOUTS)}"),
             ('added_input_scale', self.added_input_scale > 0.0, '> 0'),
+            ('plan_lr', self.plan_lr > 0.0, '> 0'),
+            ('plan_hidden', self.plan_hidden >= 1, '>= 1'),
             ('validation_envs', self.validation_envs >= 0, '>= 0'),
             ('validate_every', self.validate_every >= 1, '>= 1'),
         )
@@ -326,17 +329,18 @@ def trainable_actor(actor, layout=None, added_input_scale=1.0):
     return module
 
 
-def trainable_predictor(actor, obs_scale, horizon, bound):
+def trainable_predictor(actor, obs_scale, horizon, bound, hidden=128):
     """Return a trainable :class:`PlanPredictor` for a loaded actor's role.
 
     The source file's own where it has one (``plan_output``), so that a run from plan
-    models goes on from their predictions; else a new one, which predicts nothing yet.
+    models goes on from their predictions; else a new one of ``hidden`` units per layer,
+    which predicts nothing yet.
     """
     if 'plan_output' in actor.metadata:
         module = PlanningActor.from_state_dict(actor.module.state_dict(),
                                                actor.metadata['plan_output']['bound']).predictor
     else:
-        module = PlanPredictor(obs_scale, horizon, bound)
+        module = PlanPredictor(obs_scale, horizon, bound, hidden)
     module.train()
     return module
 
@@ -835,10 +839,10 @@ def tune(config, checkpoint, group):
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, config.iterations)
     horizon = mdp.follower_layout(layout).followed_plan_horizon
     predictors = {role: trainable_predictor(sources[role], followers[role].obs_scale, horizon,
-                                            limits.follower_turn_rate_max)
+                                            limits.follower_turn_rate_max, config.plan_hidden)
                   for role in FOLLOWER_ROLES} if horizon else {}
     plan_parameters = [p for predictor in predictors.values() for p in predictor.parameters()]
-    plan_optimizer = torch.optim.Adam(plan_parameters, lr=PLAN_LR) if horizon else None
+    plan_optimizer = torch.optim.Adam(plan_parameters, lr=config.plan_lr) if horizon else None
 
     # Episodes: the trainer's env (goals, slots and start offsets) with this stage's options.
     formation = formation_lib.load_formation(config.formation)
@@ -860,9 +864,12 @@ def tune(config, checkpoint, group):
             loss = float(batch_loss(rollout, validation, config)[0])
         validations.append((iteration, loss))
         if loss < best['loss']:
+            # The predictors of the same iteration: the plans those followers were fed.
             best.update(iteration=iteration, loss=loss, followers={
                 role: {k: v.clone() for k, v in followers[role].state_dict().items()}
-                for role in FOLLOWER_ROLES})
+                for role in FOLLOWER_ROLES}, predictors={
+                role: {k: v.clone() for k, v in predictors[role].state_dict().items()}
+                for role in predictors})
 
     start, elapsed_before, history = 0, 0.0, []
     if checkpoint is not None:
@@ -965,6 +972,8 @@ def tune(config, checkpoint, group):
     if best['followers'] is not None:
         for role in FOLLOWER_ROLES:
             followers[role].load_state_dict(best['followers'][role])
+        for role, predictor in predictors.items():
+            predictor.load_state_dict(best['predictors'][role])
         record['validation'] = {'exported_iteration': best['iteration'],
                                 'exported_loss': best['loss'], 'scores': validations}
     export(followers, config.init_from, config.export_dir, record, layout, predictors)
