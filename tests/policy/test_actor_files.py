@@ -9,7 +9,7 @@ import pytest
 import torch
 from usv_formation import kinematics, mdp
 from usv_policy.actor import (ActorMetadataError, ExportedActor, load_actor, PlanningActor,
-                              PlanPredictor, ROLES)
+                              PlanPredictor, ROLES, split_state_dict)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 MODELS = os.path.join(ROOT, 'models')
@@ -107,10 +107,7 @@ def planning_copy(tmp_path):
         shutil.copy(os.path.join(MODELS, f'{role}.json'), tmp_path)
         module = torch.jit.load(os.path.join(MODELS, f'{role}.pt'))
         if role != 'leader':
-            state = dict(eager_module(load_actor(MODELS, role, shipped_layout(),
-                                                 LIMITS)).state_dict())
-            state = {key.removeprefix('actor.'): value for key, value in state.items()
-                     if not key.startswith('predictor.')}
+            state = split_state_dict(module.state_dict())[0]
             added = layout.size - state['obs_scale'].numel()
             state['net.0.weight'] = torch.cat(
                 [state['net.0.weight'], torch.randn(state['net.0.weight'].shape[0], added)], 1)
@@ -148,8 +145,7 @@ def test_a_planning_layout_without_a_plan_output_is_refused(planning_copy):
         load_actor(str(planning_copy), 'right', layout, LIMITS)
     # Metadata that claims a plan for a module without one is refused by the module.
     state = torch.jit.load(str(planning_copy / 'left.pt')).state_dict()
-    torch.jit.script(ExportedActor.from_state_dict(
-        {key.removeprefix('actor.'): value for key, value in state.items()
-         if not key.startswith('predictor.')})).save(str(planning_copy / 'left.pt'))
+    torch.jit.script(ExportedActor.from_state_dict(split_state_dict(state)[0])).save(
+        str(planning_copy / 'left.pt'))
     with pytest.raises(ActorMetadataError, match=r'left.pt.*plan method'):
         load_actor(str(planning_copy), 'left', layout, LIMITS)

@@ -20,7 +20,8 @@ import torch
 from usv_formation import kinematics, mdp, metrics
 from usv_formation.formation import load_formation
 from usv_policy import chain_tuning, report
-from usv_policy.actor import ExportedActor, load_actor, load_actors, PlanPredictor
+from usv_policy.actor import (ExportedActor, load_actor, load_actors, PlanPredictor,
+                              split_state_dict)
 from usv_policy.rollout import DdpgController, run_formation
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -369,9 +370,8 @@ def tune(tmp_path, name, *overrides):
 def state_of(directory, role):
     """Return the actor's tensors (without a plan predictor's) of a file in ``directory``."""
     layout = chain_tuning.model_follower_layout(str(directory))
-    state = load_actor(str(directory), role, layout, LIMITS).module.state_dict()
-    return {key.removeprefix('actor.'): value for key, value in state.items()
-            if not key.startswith('predictor.')}
+    module = load_actor(str(directory), role, layout, LIMITS).module
+    return split_state_dict(module.state_dict())[0]
 
 
 def test_short_run_exports_tuned_followers_and_the_same_leader(tmp_path):

@@ -98,6 +98,15 @@ class PlanPredictor(nn.Module):
         nn.init.zeros_(self.net[-1].weight)
         nn.init.zeros_(self.net[-1].bias)
 
+    @classmethod
+    def from_state_dict(cls, state, bound):
+        """Rebuild the module from the ``state_dict()`` of a saved one; ``bound`` in rad/s."""
+        last = max(int(key.split('.')[1]) for key in state if key.startswith('net.'))
+        predictor = cls(state['obs_scale'], state[f'net.{last}.bias'].numel(), bound,
+                        state['net.0.bias'].numel())
+        predictor.load_state_dict(state)
+        return predictor
+
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """Raw observations ``(..., D)`` -> predicted turn commands ``(..., horizon)``, rad/s."""
         return torch.tanh(self.net(obs * self.obs_scale)) * self.bound
@@ -114,14 +123,9 @@ class PlanningActor(nn.Module):
     @classmethod
     def from_state_dict(cls, state, bound):
         """Rebuild the module from the ``state_dict()`` of a saved one; ``bound`` in rad/s."""
-        parts = {name: {key[len(name) + 1:]: value for key, value in state.items()
-                        if key.startswith(name + '.')} for name in ('actor', 'predictor')}
-        predicted = parts['predictor']
-        last = max(int(key.split('.')[1]) for key in predicted if key.startswith('net.'))
-        predictor = PlanPredictor(predicted['obs_scale'], predicted[f'net.{last}.bias'].numel(),
-                                  bound, predicted['net.0.bias'].numel())
-        predictor.load_state_dict(predicted)
-        return cls(ExportedActor.from_state_dict(parts['actor']), predictor)
+        actor, predictor = split_state_dict(state)
+        return cls(ExportedActor.from_state_dict(actor),
+                   PlanPredictor.from_state_dict(predictor, bound))
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """Map raw observations to physical actions, as :class:`ExportedActor`."""
@@ -131,6 +135,18 @@ class PlanningActor(nn.Module):
     def plan(self, obs: torch.Tensor) -> torch.Tensor:
         """Map raw observations to the vessel's predicted next turn commands, rad/s."""
         return self.predictor(obs)
+
+
+def split_state_dict(state):
+    """Return ``(actor, predictor)``: the tensors of a saved actor file's two parts.
+
+    A :class:`PlanningActor` keeps them under ``actor.`` and ``predictor.``; an
+    :class:`ExportedActor` is all actor, and its predictor part is empty.
+    """
+    if not any(key.startswith('predictor.') for key in state):
+        return dict(state), {}
+    return tuple({key[len(name) + 1:]: value for key, value in state.items()
+                  if key.startswith(name + '.')} for name in ('actor', 'predictor'))
 
 
 def model_role(vessel_role):

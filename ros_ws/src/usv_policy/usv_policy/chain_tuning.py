@@ -42,7 +42,8 @@ import numpy as np
 import torch
 from usv_formation import formation as formation_lib, kinematics, mdp
 from usv_formation.formation import LEFT
-from usv_policy.actor import ExportedActor, load_actor, PlanningActor, PlanPredictor
+from usv_policy.actor import (ExportedActor, load_actor, PlanningActor, PlanPredictor,
+                              split_state_dict)
 from usv_policy.evaluate import model_follower_layout
 from usv_policy.train import (git_commit, load_config, run_command, seed_everything,
                               TrainingFormation)
@@ -306,11 +307,8 @@ def trainable_actor(actor, layout=None, added_input_scale=1.0):
         ValueError: ``layout`` does not start with the actor's fields.
     """
     feedforward = actor.metadata.get('turn_rate_feedforward')
-    state = actor.module.state_dict()
-    if 'plan_output' in actor.metadata:
-        # The actor's part of a file that also predicts its own turns (PlanningActor).
-        state = {key.removeprefix('actor.'): value for key, value in state.items()
-                 if key.startswith('actor.')}
+    # Of a file that also predicts its own turns (PlanningActor), the actor's part.
+    state = split_state_dict(actor.module.state_dict())[0]
     if layout is not None and layout != actor.layout.name:
         fields = mdp.follower_layout(layout).fields
         old = actor.layout.size
@@ -337,12 +335,17 @@ def trainable_predictor(actor, obs_scale, horizon, bound, hidden=128):
     which predicts nothing yet.
     """
     if 'plan_output' in actor.metadata:
-        module = PlanningActor.from_state_dict(actor.module.state_dict(),
-                                               actor.metadata['plan_output']['bound']).predictor
+        module = PlanPredictor.from_state_dict(split_state_dict(actor.module.state_dict())[1],
+                                               actor.metadata['plan_output']['bound'])
     else:
         module = PlanPredictor(obs_scale, horizon, bound, hidden)
     module.train()
     return module
+
+
+def whole_batch(count):
+    """Return ``count``: the ``total`` of a batch that one process rolls out whole."""
+    return count
 
 
 class ChainRollout:
@@ -433,7 +436,7 @@ class ChainRollout:
         return torch.where(self.followed_is_leader, leader,
                            own_plans[rows][:, self.followed_column].to(leader.dtype))
 
-    def plan_loss(self, total=None):
+    def plan_loss(self, total=whole_batch):
         """Mean squared error (in units of the turn-rate bound) of the last run's plans.
 
         A prediction made at sample ``k`` is scored against the follower's commands at
@@ -449,8 +452,7 @@ class ChainRollout:
             difference = (prediction[:len(turn) - 1 - j, ..., j] - turn[later]) / bound
             error = error + (difference ** 2 * weight).sum()
             count = count + weight.sum() * difference.shape[-1]
-        count = count.detach()
-        return error / (count if total is None else total(count)).clamp(min=1.0)
+        return error / total(count.detach()).clamp(min=1.0)
 
     def with_leader(self, state, goal, follower_accel, follower_turn_rate, leader_plan=None):
         """Prepend the (untrained) leader's action to the followers' ``(K, F)`` actions.
@@ -537,11 +539,6 @@ class ChainRollout:
         """Every follower's ``(distance_error, angle_error)`` at every sample, ``(S+1, K, F)``."""
         return follower_errors(states[..., self.follower_index, :],
                                states[..., self.followed, :], self.side, distance, angle)
-
-
-def whole_batch(count):
-    """Return ``count``: the ``total`` of a batch that one process rolls out whole."""
-    return count
 
 
 def chain_loss(distance_error, angle_error, active, config, smooth=1e-3, total=whole_batch):
