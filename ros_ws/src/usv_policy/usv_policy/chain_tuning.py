@@ -411,16 +411,20 @@ class ChainRollout:
             self.layout, previous[:, self.followed], self.limits.sample_time,
             None if leader_plan is None else leader_plan[:, None], followed_own_plan)
         observation = observation.float()
-        action = torch.cat([self.followers[role](observation[:, rows])
-                            for role, rows in self.by_side.items()], 1)[:, self.unsort]
+        action = self.per_side(self.followers, observation)
         if self.followed_plan_horizon:
             # Trained on its own loss only: the observation it sees carries no gradient.
-            seen = observation.detach()
-            self.prediction = torch.cat([self.predictors[role](seen[:, rows])
-                                         for role, rows in self.by_side.items()],
-                                        1)[:, self.unsort]
+            self.prediction = self.per_side(self.predictors, observation.detach())
         action = action.to(self.dtype)
         return self.with_leader(state, goal, action[..., 0], action[..., 1], leader_plan)
+
+    def per_side(self, modules, observation):
+        """Run each side's module (``{'left': m, 'right': m}``) on its followers' ``(K, F, D)``.
+
+        Returns the outputs ``(K, F, ...)`` in formation order.
+        """
+        return torch.cat([modules[role](observation[:, rows])
+                          for role, rows in self.by_side.items()], 1)[:, self.unsort]
 
     def followed_own_plans(self, leader_plan, own_plans, rows):
         """Return the followed vessels' plans ``(R, F, H)`` at this sample for the copies ``rows``.
