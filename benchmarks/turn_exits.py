@@ -24,7 +24,8 @@ import sys
 
 import numpy as np
 from usv_formation import kinematics, metrics
-from usv_formation.formation import CORNER_GOALS, load_formation
+from usv_formation.angles import wrap_angle
+from usv_formation.formation import CORNER_GOALS
 from usv_policy.evaluate import evaluate, parse_goal
 
 _ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -41,7 +42,7 @@ def leader_turn_end(leader_heading):
 
     ``leader_heading`` ``(S + 1,)`` in rad, unwrapped or not.
     """
-    change = np.degrees(np.abs(np.angle(np.exp(1j * np.diff(leader_heading)))))
+    change = np.degrees(np.abs(wrap_angle(np.diff(leader_heading))))
     turning = np.nonzero(change > TURN_THRESHOLD_DEG)[0]
     return int(turning[-1]) + 1 if len(turning) else 0
 
@@ -55,6 +56,7 @@ def exits(formation, goal, states, limits):
     samples = len(states) - 1
     half = samples // 2
     turn_end = leader_turn_end(heading[:, 0])
+    at_limit = math.degrees(limits.follower_turn_rate_max) - LIMIT_MARGIN_DEG
     rows = []
     for column, n in enumerate(topology.follower_index):
         vid = formation.ids[n]
@@ -65,17 +67,16 @@ def exits(formation, goal, states, limits):
         m = topology.followed[n]
         scored = np.degrees(np.abs(angle_error[half:, column]))
         turn_rate = np.degrees(np.abs(np.diff(heading[half:, n])))
-        limit = math.degrees(limits.follower_turn_rate_max) - LIMIT_MARGIN_DEG
         rows.append({
             'follower': vid,
             'mean_abs_distance_error_m': score['mean_abs_distance_error_m'],
             'mean_abs_angle_error_deg': score['mean_abs_angle_error_deg'],
             'steps': samples, 'first_scored_sample': half, 'leader_turn_end': turn_end,
             'heading_off_followed_at_turn_end_deg': float(
-                np.degrees(heading[turn_end, n] - heading[turn_end, m])),
+                np.degrees(wrap_angle(heading[turn_end, n] - heading[turn_end, m]))),
             'peak_abs_angle_error_deg': float(scored.max()),
             'peak_sample': half + int(scored.argmax()),
-            'scored_samples_at_turn_limit': int((turn_rate >= limit).sum())})
+            'scored_samples_at_turn_limit': int((turn_rate >= at_limit).sum())})
     return rows
 
 
@@ -91,8 +92,6 @@ def main(argv=None):
     args = parser.parse_args(argv)
     try:
         limits = kinematics.VesselLimits.from_yaml(args.vessels)
-        for path in args.formation:
-            load_formation(path)
         _, trajectories = evaluate(args.formation, args.goal or list(CORNER_GOALS), 'ddpg',
                                    args.models, STEP_LIMIT, limits)
     except (OSError, ValueError) as error:
