@@ -66,7 +66,7 @@ def exits(formation, goal, states, limits):
             continue
         m = topology.followed[n]
         scored = np.degrees(np.abs(angle_error[half:, column]))
-        turn_rate = np.degrees(np.abs(np.diff(heading[half:, n])))
+        turn_rate = np.degrees(np.abs(np.diff(heading[half:, n]))) / limits.sample_time
         rows.append({
             'follower': vid,
             'mean_abs_distance_error_m': score['mean_abs_distance_error_m'],
