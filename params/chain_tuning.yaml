@@ -41,7 +41,9 @@ separation_weight: 1.0     # ... weight of that penalty
 # Optimiser
 iterations: 1800           # session 18: 2400 with the followed vessel's plan (0.60 s each on
                            # the AMD EPYC) would take make train past its 30 min
-lr: 1.0e-4                 # Adam, cosine decay to 0
+lr: 3.0e-4                 # Adam, cosine decay to 0; session 21: 1e-4 gave 60/51/108 and
+                           # 61/50/108 (seeds 3, 1; untuned/held-out/fresh), 3e-4 61/52/110
+                           # on both, lower mean errors seed for seed (models/TRAINING.md)
 grad_clip: 1.0
 state_grad_clip: 1.0       # clip each rollout's state gradient to this norm at every sample (0: off)
 plan_lr: 1.0e-3            # Adam's rate for the followers' plan predictors (their own loss)
