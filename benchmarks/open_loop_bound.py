@@ -147,11 +147,6 @@ def bound(formation, goal, limits, models, iterations, lr):
             'actors_loss': losses[0], 'open_loop_loss': best[0]}
 
 
-def inside(errors):
-    """Whether ``[distance m, angle deg]`` is within the bar's 1 m and 2 deg."""
-    return errors[0] <= 1.0 and errors[1] <= 2.0
-
-
 def main(argv=None):
     """Bound every formation x goal, print one line per follower and write the JSON."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -190,7 +185,7 @@ def main(argv=None):
             print(f'{formation.name} {goal[0]:g},{goal[1]:g} closest approach: actors '
                   f'{result["actors_min_separation_m"]:.1f} m, open loop '
                   f'{result["open_loop_min_separation_m"]:.1f} m', flush=True)
-    counts = {key: sum(inside(run[key][vid]) for run in runs for vid in run[key])
+    counts = {key: sum(metrics.inside_bar(*run[key][vid]) for run in runs for vid in run[key])
               for key in ('actors', 'open_loop')}
     total = sum(len(run['actors']) for run in runs)
     print(f'inside 1 m and 2 deg: actors {counts["actors"]}/{total}, open loop '

@@ -47,9 +47,12 @@ def leader_turn_end(leader_heading):
     return int(turning[-1]) + 1 if len(turning) else 0
 
 
-def exits(formation, goal, states, limits):
-    """Return one row per follower outside the bar in the run ``states`` ``(S + 1, N, 4)``."""
-    summary = metrics.summarize_run(formation, states, goal, limits)
+def exits(formation, states, followers, limits):
+    """Return one row per follower outside the bar in the run ``states`` ``(S + 1, N, 4)``.
+
+    ``followers`` is that run's ``'followers'`` of :func:`usv_formation.metrics.summarize_run`
+    (the evaluator's JSON row).
+    """
     _, angle_error = metrics.follower_errors(formation, states)
     topology = formation.topology()
     heading = np.unwrap(states[:, :, kinematics.HEADING], axis=0)
@@ -60,9 +63,9 @@ def exits(formation, goal, states, limits):
     rows = []
     for column, n in enumerate(topology.follower_index):
         vid = formation.ids[n]
-        score = summary['followers'][vid]
-        if (score['mean_abs_distance_error_m'] <= 1.0
-                and score['mean_abs_angle_error_deg'] <= 2.0):
+        score = followers[vid]
+        if metrics.inside_bar(score['mean_abs_distance_error_m'],
+                              score['mean_abs_angle_error_deg']):
             continue
         m = topology.followed[n]
         scored = np.degrees(np.abs(angle_error[half:, column]))
@@ -92,14 +95,14 @@ def main(argv=None):
     args = parser.parse_args(argv)
     try:
         limits = kinematics.VesselLimits.from_yaml(args.vessels)
-        _, trajectories = evaluate(args.formation, args.goal or list(CORNER_GOALS), 'ddpg',
+        evaluated, trajectories = evaluate(args.formation, args.goal or list(CORNER_GOALS), 'ddpg',
                                    args.models, STEP_LIMIT, limits)
     except (OSError, ValueError) as error:
         print(f'turn_exits: error: {error}', file=sys.stderr)
         return 2
     runs = []
-    for formation, goal, states in trajectories:
-        rows = exits(formation, goal, states, limits)
+    for run, (formation, goal, states) in zip(evaluated, trajectories):
+        rows = exits(formation, states, run['followers'], limits)
         runs.append({'formation': formation.name, 'goal': [float(g) for g in goal],
                      'misses': rows})
         for row in rows:

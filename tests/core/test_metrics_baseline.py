@@ -100,6 +100,13 @@ def test_settle_step_and_separation():
     assert metrics.min_separation(states) == 3.0
 
 
+def test_the_bar_includes_its_edges_and_excludes_either_error_beyond_them():
+    assert metrics.inside_bar(1.0, 2.0)
+    assert metrics.inside_bar(0.0, 0.0)
+    assert not metrics.inside_bar(1.0 + 1e-9, 0.0)
+    assert not metrics.inside_bar(0.0, 2.0 + 1e-9)
+
+
 def run_baseline(case, goal, steps=200):
     formation = load_formation(formation_file(case))
     bounds = kinematics.action_bounds(formation.topology().is_leader, LIMITS)

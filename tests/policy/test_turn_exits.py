@@ -38,8 +38,8 @@ def test_a_follower_left_behind_by_a_turn_is_reported_against_it():
         leader[k + 1, 3] = leader[k, 3] + turn
         leader[k + 1, :2] = leader[k, :2] + 5.0 * np.array([math.cos(leader[k + 1, 3]),
                                                             math.sin(leader[k + 1, 3])])
-    rows = turn_exits.exits(formation, (250.0, 400.0), states, LIMITS)
     summary = metrics.summarize_run(formation, states, (250.0, 400.0), LIMITS)
+    rows = turn_exits.exits(formation, states, summary['followers'], LIMITS)
     assert [row['follower'] for row in rows] == ['usv1', 'usv2']
     _, angle_error = metrics.follower_errors(formation, states)
     for column, row in enumerate(rows):

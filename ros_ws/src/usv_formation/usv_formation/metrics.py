@@ -36,6 +36,9 @@ from usv_formation.kinematics import HEADING, SPEED, X, Y
 
 SETTLE_DISTANCE_FRACTION = 0.10
 SETTLE_ANGLE = math.radians(5.0)
+# The issue's bar on each follower's second-half mean errors (summarize_run's 'followers').
+BAR_DISTANCE_M = 1.0
+BAR_ANGLE_DEG = 2.0
 
 
 def follower_errors(formation, states):
@@ -162,6 +165,11 @@ def leader_time_ratio(steps, leader_start, goal, speed, turn_rate_max, sample_ti
     if bound <= 0.0:
         return 1.0
     return steps * sample_time / bound
+
+
+def inside_bar(distance_error_m, angle_error_deg):
+    """Whether a follower's mean errors (m, deg) are within the bar's 1 m and 2 deg."""
+    return distance_error_m <= BAR_DISTANCE_M and angle_error_deg <= BAR_ANGLE_DEG
 
 
 def summarize_run(formation, states, goal, limits, goal_tolerance=5.0):
