@@ -95,8 +95,8 @@ def main(argv=None):
     args = parser.parse_args(argv)
     try:
         limits = kinematics.VesselLimits.from_yaml(args.vessels)
-        evaluated, trajectories = evaluate(args.formation, args.goal or list(CORNER_GOALS), 'ddpg',
-                                   args.models, STEP_LIMIT, limits)
+        evaluated, trajectories = evaluate(args.formation, args.goal or list(CORNER_GOALS),
+                                           'ddpg', args.models, STEP_LIMIT, limits)
     except (OSError, ValueError) as error:
         print(f'turn_exits: error: {error}', file=sys.stderr)
         return 2
