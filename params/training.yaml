@@ -57,6 +57,7 @@ init_from: ''               # checkpoint whose networks start this run (paper: f
 widen_inputs: false         # init_from may lack the layout's last inputs (start at zero weight)
 frozen_roles: []           # roles that get no gradient in this run (paper: none)
 export_actor: target       # export the soft-updated (Polyak-averaged) actor (paper: online)
+leader_turn_rate_cap_deg: 0.0  # leader's turn-rate bound, deg/s; 0: the vessel limit (paper)
 learning_starts: 1000      # transitions per role before the first update
 hidden_matmul: auto        # 400x300 products in bfloat16 where the CPU has it in hardware
                            # (AMX, AVX-512 BF16), else float32; parameters stay float32

@@ -86,6 +86,24 @@ def test_metadata_mismatch_is_refused(model_copy, field, change):
     assert 'left.json' in str(error.value) and field in str(error.value)
 
 
+def test_leader_with_a_tighter_turn_bound_is_accepted(model_copy):
+    cap = 0.9 * LIMITS.leader_turn_rate_max
+    edit(model_copy / 'leader.json', lambda m: m['actions'][0].update(min=-cap, max=cap))
+    actor = load_actor(str(model_copy), 'leader', shipped_layout(), LIMITS)
+    assert actor.metadata['actions'][0]['max'] == pytest.approx(cap)
+
+
+@pytest.mark.parametrize('field, low, high', [
+    ('actions.turn_rate.max', -0.08, 0.08),
+    ('actions.turn_rate.min', -0.05, 0.06),
+    ('actions.turn_rate.max', 0.0, 0.0),
+])
+def test_leader_turn_bound_wider_or_lopsided_is_refused(model_copy, field, low, high):
+    edit(model_copy / 'leader.json', lambda m: m['actions'][0].update(min=low, max=high))
+    with pytest.raises(ActorMetadataError, match=field.replace('.', r'\.')):
+        load_actor(str(model_copy), 'leader', shipped_layout(), LIMITS)
+
+
 def test_layout_other_than_the_models_is_refused():
     other = next(name for name in mdp.FOLLOWER_LAYOUTS if name != shipped_layout())
     with pytest.raises(ActorMetadataError, match='observation_layout.name'):

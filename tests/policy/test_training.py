@@ -304,26 +304,37 @@ def test_smoke_train_exports_working_torchscript(tmp_path):
                                        rtol=0, atol=0)
 
 
-def test_export_matches_the_trained_ensemble(tmp_path):
+@pytest.mark.parametrize('leader_cap_deg', [0.0, 3.0])
+def test_export_matches_the_trained_ensemble(tmp_path, leader_cap_deg):
     mask = torch.tensor([[[0.0, 1.0]], [[1.0, 1.0]], [[1.0, 1.0]]])
     actor = train.Actor(7, [16, 16], mask)
     scale = torch.full((3, 7), 2.0)
     scale[0, 1:] = 0.0
     from usv_formation import mdp
     layout = mdp.follower_layout('relative')
-    config = train.TrainConfig(follower_layout='relative')
+    config = train.TrainConfig(follower_layout='relative',
+                               leader_turn_rate_cap_deg=leader_cap_deg)
     train.export_actors(actor, config, scale, (mdp.LEADER_LAYOUT, layout, layout), LIMITS,
                         str(tmp_path))
     actors = load_actors(str(tmp_path), 'relative', LIMITS)
+    bound = math.radians(leader_cap_deg) if leader_cap_deg else LIMITS.leader_turn_rate_max
+    assert actors['leader'].metadata['actions'][0]['max'] == pytest.approx(bound)
     obs = torch.randn(3, 10, 7)
     obs[0, :, 1:] = 0.0
     with torch.no_grad():
-        expected = actor(obs * scale[:, None]) * train.action_scale(LIMITS)[:, None]
+        bounds = train.action_scale(LIMITS, leader_cap_deg)
+        expected = actor(obs * scale[:, None]) * bounds[:, None]
     np.testing.assert_allclose(actors['leader'](obs[0, :, :1].numpy())[:, 0],
                                expected[0, :, 1].numpy(), rtol=1e-5, atol=1e-7)
     for r, role in ((1, 'left'), (2, 'right')):
         np.testing.assert_allclose(actors[role](obs[r].numpy()), expected[r].numpy(),
                                    rtol=1e-5, atol=1e-7)
+
+
+@pytest.mark.parametrize('cap_deg', [-1.0, 4.5])
+def test_leader_turn_rate_cap_outside_the_vessel_limit_is_refused(cap_deg):
+    with pytest.raises(ValueError, match=r'leader_turn_rate_cap_deg must be in \[0, 4\]'):
+        train.action_scale(LIMITS, cap_deg)
 
 
 def test_turn_feedforward_is_the_same_in_training_and_in_the_export(tmp_path):

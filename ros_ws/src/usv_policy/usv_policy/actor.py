@@ -162,7 +162,7 @@ def expected_layout(role, follower_layout):
 
 
 def expected_bounds(role, limits):
-    """Physical action bounds of ``role`` under :class:`VesselLimits` ``limits``."""
+    """Widest physical action bounds an actor of ``role`` may have under ``limits``."""
     if role == 'leader':
         return [limits.leader_turn_rate_max]
     return [limits.follower_accel_max, limits.follower_turn_rate_max]
@@ -222,10 +222,15 @@ def validate_metadata(path, metadata, role, layout, bounds):
     if [(a.get('name'), a.get('unit')) for a in actions] != names:
         raise _mismatch(path, 'actions', [(a.get('name'), a.get('unit')) for a in actions],
                         names)
+    # A bound tighter than the vessel's is one the vessel can fly (a leader trained with a
+    # turn-rate cap); a wider one would be clipped, so the actor would not act as trained.
     for action, bound in zip(actions, bounds):
-        for key, value in (('min', -bound), ('max', bound)):
-            if not math.isclose(action.get(key, math.nan), value, rel_tol=1e-6, abs_tol=1e-9):
-                raise _mismatch(path, f'actions.{action["name"]}.{key}', action.get(key), value)
+        name = action['name']
+        high = action.get('max', math.nan)
+        if not 0.0 < high <= bound * (1.0 + 1e-6):
+            raise _mismatch(path, f'actions.{name}.max', high, f'a value in (0, {bound:g}]')
+        if not math.isclose(action.get('min', math.nan), -high, rel_tol=1e-6, abs_tol=1e-9):
+            raise _mismatch(path, f'actions.{name}.min', action.get('min'), -high)
     if layout.followed_plan_horizon:
         plan = metadata.get('plan_output') or {}
         wanted = {'horizon': layout.followed_plan_horizon, 'unit': 'rad/s'}

@@ -141,6 +141,12 @@ class TrainConfig:
             trains; paper) or ``'target'`` (its soft-updated copy, a Polyak average of the
             online actor over about ``1 / tau`` updates, so the update noise of the last
             steps is averaged out).
+        leader_turn_rate_cap_deg: the leader's actor outputs ``tanh`` times this turn rate,
+            deg/s, instead of times its vessel limit (paper: 0, the limit of Table II). The
+            followers of a long turn reach their vessel's limit too and, a rank or two down
+            the chain, fall behind their slots; a leader that turns a little below that
+            limit leaves them the margin. The time-ratio bar still measures the leader
+            against the vessel limit. Baked into the exported leader.
         learning_starts: transitions per role collected before the first update.
         hidden_matmul: ``'bfloat16'`` runs the 400 x 300 products in bfloat16,
             parameters and the other layers stay float32 (paper: float32); ``'auto'``
@@ -200,6 +206,7 @@ class TrainConfig:
     widen_inputs: bool = False
     frozen_roles: list = field(default_factory=list)
     export_actor: str = 'online'
+    leader_turn_rate_cap_deg: float = 0.0
     learning_starts: int = 1000
     hidden_matmul: str = 'float32'
     run_name: str = ''
@@ -608,7 +615,7 @@ def export_actors(actor, config, obs_scale, layouts, limits, out_dir, extra=None
     from usv_policy.actor import ExportedActor
 
     os.makedirs(out_dir, exist_ok=True)
-    bounds = action_scale(limits)
+    bounds = action_scale(limits, config.leader_turn_rate_cap_deg)
     commit = git_commit()
     paths = {}
     for r, role in enumerate(ROLES):
@@ -680,10 +687,20 @@ def physical_action(normalised, vessel_scale, follower_observation, followers,
     return physical
 
 
-def action_scale(limits):
-    """Physical bound of each normalised action entry, ``(roles, 2)`` = [accel, turn]."""
+def action_scale(limits, leader_turn_rate_cap_deg=0.0):
+    """Physical bound of each normalised action entry, ``(roles, 2)`` = [accel, turn].
+
+    ``leader_turn_rate_cap_deg`` > 0 bounds the leader's turn rate below its vessel limit
+    (:attr:`TrainConfig.leader_turn_rate_cap_deg`); 0 keeps the vessel limit.
+    """
+    vessel_limit_deg = math.degrees(limits.leader_turn_rate_max)
+    if not 0.0 <= leader_turn_rate_cap_deg <= vessel_limit_deg:
+        raise ValueError(f'leader_turn_rate_cap_deg must be in [0, {vessel_limit_deg:g}] '
+                         f'(0: the vessel limit), got {leader_turn_rate_cap_deg}')
+    leader_turn = (math.radians(leader_turn_rate_cap_deg) if leader_turn_rate_cap_deg > 0.0
+                   else limits.leader_turn_rate_max)
     return torch.tensor([
-        [0.0, limits.leader_turn_rate_max],
+        [0.0, leader_turn],
         [limits.follower_accel_max, limits.follower_turn_rate_max],
         [limits.follower_accel_max, limits.follower_turn_rate_max],
     ], dtype=torch.float32)
@@ -768,7 +785,7 @@ def run(argv=None):
     obs_size = max(layout.size for layout in layouts)
     obs_scale = torch.full((len(ROLES), obs_size), config.obs_scale)
     obs_scale[LEADER, mdp.LEADER_LAYOUT.size:] = 0.0
-    scale = action_scale(limits)
+    scale = action_scale(limits, config.leader_turn_rate_cap_deg)
     mask = (scale > 0).float()[:, None, :]
 
     # Agents: one actor-critic (and target pair) per role, stacked along the role axis.
