@@ -263,7 +263,10 @@ def test_a_plan_layout_rollout_is_the_evaluators_run(tmp_path, relative_models):
     expected = roll_as_the_evaluator(rollout, formation, goal, str(tmp_path))[0]
     unplanned = run_formation(formation, goal, DdpgController(
         formation, LIMITS, relative_models, 'relative'), LIMITS, 300)
-    assert np.abs(expected[-1, 1:] - unplanned[-1, 1:]).max() > 1.0
+    # Over the run, not at its end: followers that hold their slots converge to the same
+    # end state whatever steered them on the way.
+    common = min(len(expected), len(unplanned))
+    assert np.abs(expected[:common, 1:] - unplanned[:common, 1:]).max() > 1.0
 
 
 def test_widened_slot_inputs_start_silent_at_order_one_gains(relative_models):
