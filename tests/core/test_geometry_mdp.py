@@ -253,3 +253,65 @@ def test_followed_plan_layout_appends_the_plan_of_the_vessel_ahead_and_needs_it(
     assert observation[len(slotted):].tolist() == ahead.tolist()
     with pytest.raises(ValueError, match=f'{layout!r} observes the plan of the followed'):
         mdp.follower_observation(*args, layout, None, 1.0, plan)
+
+
+# From the Table II leader start, (303, 196) lies inside the right turning circle and
+# (158, 214) inside the left one (centres (321.6, 250) and (178.4, 250), radius 71.6 m);
+# the corner goals and a goal dead ahead do not.
+INSIDE_GOALS = ((303.0, 196.0), (158.0, 214.0))
+OUTSIDE_GOALS = ((450.0, 450.0), (50.0, 450.0), (50.0, 50.0), (450.0, 50.0), (250.0, 300.0))
+
+
+def test_sampled_turns_at_the_limit_run_along_the_kinematics_turning_circle():
+    limits = kinematics.VesselLimits()
+    bounds = kinematics.action_bounds([True], limits)
+    start = np.array([[250.0, 250.0, 5.0, math.pi / 2.0]])
+    for side in (1.0, -1.0):
+        cx, cy, radius = kinematics.turning_circle(250.0, 250.0, math.pi / 2.0, side, 5.0,
+                                                   limits.leader_turn_rate_max,
+                                                   limits.sample_time)
+        leader = start
+        for _ in range(100):
+            assert math.hypot(leader[0, 0] - cx, leader[0, 1] - cy) == pytest.approx(
+                radius, abs=1e-9)
+            leader = kinematics.step(leader, np.zeros(1),
+                                     np.array([side * limits.leader_turn_rate_max]), bounds,
+                                     limits.sample_time)
+
+
+def test_goals_inside_the_leaders_turning_circle_are_told_apart_one_by_one_and_batched():
+    limits = kinematics.VesselLimits()
+    leader = state(250.0, 250.0, 5.0, 90.0)
+    goals = np.array(INSIDE_GOALS + OUTSIDE_GOALS)
+    expected = [True] * len(INSIDE_GOALS) + [False] * len(OUTSIDE_GOALS)
+    assert [bool(mdp.goal_inside_turning_circle(leader, gx, gy, limits))
+            for gx, gy in goals] == expected
+    batched = mdp.goal_inside_turning_circle(np.stack([leader] * len(goals)), goals[:, 0],
+                                             goals[:, 1], limits)
+    assert batched.tolist() == expected
+    held = mdp.escape_turning_circle(np.full(len(goals), 0.05), np.stack([leader] * len(goals)),
+                                     goals[:, 0], goals[:, 1], limits)
+    assert held.tolist() == [0.0] * len(INSIDE_GOALS) + [0.05] * len(OUTSIDE_GOALS)
+
+
+@pytest.mark.parametrize('goal', INSIDE_GOALS)
+def test_a_leader_reaches_a_goal_inside_its_turning_circle_where_turning_alone_circles(goal):
+    limits = kinematics.VesselLimits()
+    bounds = kinematics.action_bounds([True], limits)
+
+    def closest_approach(turn_rate_of):
+        leader = np.array([[250.0, 250.0, 5.0, math.pi / 2.0]])
+        closest = math.inf
+        for _ in range(300):
+            closest = min(closest, float(mdp.goal_distance(leader[0], *goal)))
+            leader = kinematics.step(leader, np.zeros(1), np.array([turn_rate_of(leader[0])]),
+                                     bounds, limits.sample_time)
+        return closest
+
+    def turning_alone(leader):
+        error = mdp.goal_bearing_error(leader, *goal) / limits.sample_time
+        return float(np.clip(error, -limits.leader_turn_rate_max, limits.leader_turn_rate_max))
+
+    assert closest_approach(turning_alone) > 10.0
+    assert closest_approach(
+        lambda leader: float(classical.leader_action(leader, np.asarray(goal), limits))) < 5.0

@@ -233,6 +233,17 @@ def relative_models(tmp_path_factory):
     return str(out)
 
 
+def test_the_leader_leaves_its_turning_circle_in_the_rollout_as_in_the_evaluator():
+    # At case1's start (303, 196) lies inside the leader's right turning circle: turning
+    # towards it at once would circle it (tests/core), holding course first reaches it.
+    formation = load_formation(os.path.join(ROOT, 'params', 'formations', 'case1.yaml'))
+    goal = (303.0, 196.0)
+    assert mdp.goal_inside_turning_circle(formation.initial_state()[0], *goal, LIMITS)
+    expected = roll_as_the_evaluator(shipped_rollout(formation), formation, goal, MODELS)[0]
+    assert mdp.goal_distance(expected[-1, 0], *goal) <= 5.0
+    assert len(expected) < 300
+
+
 def test_a_plan_layout_rollout_is_the_evaluators_run(tmp_path, relative_models):
     # 'relative' actors widened to the leader plan, with random weights on the plan inputs
     # so that the plan steers them: torch rollout and evaluator must see the same plan.

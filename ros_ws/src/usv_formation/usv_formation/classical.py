@@ -2,7 +2,8 @@
 
 Leader: a saturated proportional heading law towards the goal,
 ``w = clip(k * wrap(bearing - heading), +-w_max)``; the default gain ``1 / T`` turns onto the
-goal bearing in one sample whenever the limit allows.
+goal bearing in one sample whenever the limit allows; like the DDPG leader, it holds course
+while the goal is inside its turning circle (:func:`usv_formation.mdp.escape_turning_circle`).
 
 Follower: constant-bearing guidance of a moving target, the guided leader-follower scheme of
 Breivik, Hovstein and Fossen, "Ship formation control: a guided leader-follower approach",
@@ -67,8 +68,10 @@ def leader_action(leader_state, goal, limits, gains=ClassicalGains()):
     """
     goal = np.asarray(goal, dtype=float)
     error = mdp.goal_bearing_error(leader_state, goal[..., 0], goal[..., 1])
-    return np.clip(gains.leader_gain * error / limits.sample_time,
-                   -limits.leader_turn_rate_max, limits.leader_turn_rate_max)
+    turn_rate = np.clip(gains.leader_gain * error / limits.sample_time,
+                        -limits.leader_turn_rate_max, limits.leader_turn_rate_max)
+    return mdp.escape_turning_circle(turn_rate, leader_state, goal[..., 0], goal[..., 1],
+                                     limits)
 
 
 def predict_followed(followed_state, followed_previous, sample_time):

@@ -122,6 +122,26 @@ def action_bounds(is_leader, limits):
     )
 
 
+def turning_circle(x, y, heading, side, speed, turn_rate_max, sample_time=None):
+    """Return ``(cx, cy, radius)`` of the circle a vessel turning at its limit runs along.
+
+    ``side`` is +1 (left, counter-clockwise) or -1 (right); arrays broadcast. With
+    ``sample_time`` ``None`` the continuous circle of radius ``v / w_max``. With ``T`` that of
+    eq. (1)'s samples, which turn before they move: the positions lie on a circle of radius
+    ``v T / (2 sin(w_max T / 2))`` through the start, tangent there to the heading already
+    turned by half a step.
+    """
+    if sample_time is None:
+        radius, lead = np.divide(speed, turn_rate_max), 0.0
+    else:
+        step_turn = np.multiply(turn_rate_max, sample_time)
+        radius = np.multiply(speed, sample_time) / (2.0 * np.sin(step_turn / 2.0))
+        lead = step_turn / 2.0
+    start_heading = np.add(heading, np.multiply(side, lead))
+    return (np.subtract(x, np.multiply(side, radius) * np.sin(start_heading)),
+            np.add(y, np.multiply(side, radius) * np.cos(start_heading)), radius)
+
+
 def step(state, accel, turn_rate, bounds, sample_time):
     """Advance vessel states by one sample with eq. (1).
 

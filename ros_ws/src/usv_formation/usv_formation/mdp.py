@@ -28,7 +28,8 @@ import numpy as np
 
 from usv_formation.angles import wrap_angle
 from usv_formation.geometry import formation_angle, formation_distance, slot_position
-from usv_formation.kinematics import action_bounds, HEADING, SPEED, step, X, Y
+from usv_formation.kinematics import (action_bounds, HEADING, SPEED, step,
+                                      turning_circle, X, Y)
 
 # Samples of the leader's coming turn commands that layout 'relative_plan' observes.
 PLAN_HORIZON = 10
@@ -136,6 +137,32 @@ def goal_bearing_error(leader_state, goal_x, goal_y):
 def goal_distance(leader_state, goal_x, goal_y):
     """Distance (m) from the leader to the goal."""
     return np.hypot(goal_x - leader_state[..., X], goal_y - leader_state[..., Y])
+
+
+def goal_inside_turning_circle(leader_state, goal_x, goal_y, limits):
+    """Whether the goal lies inside the leader's sampled turning circle on the goal's side.
+
+    Eq. (16) gives the leader its bearing error alone, so a leader that turns towards such a
+    goal at its limit runs around it for ever (:func:`escape_turning_circle`).
+    """
+    side = np.where(goal_bearing_error(leader_state, goal_x, goal_y) >= 0.0, 1.0, -1.0)
+    cx, cy, radius = turning_circle(leader_state[..., X], leader_state[..., Y],
+                                    leader_state[..., HEADING], side, leader_state[..., SPEED],
+                                    limits.leader_turn_rate_max, limits.sample_time)
+    return np.hypot(goal_x - cx, goal_y - cy) < radius
+
+
+def escape_turning_circle(turn_rate, leader_state, goal_x, goal_y, limits):
+    """Return the leader's ``turn_rate``, 0 (hold course) while the goal is inside its turn.
+
+    Holding course moves the turning circle on until the goal lies on or outside it, where a
+    turn at the limit and a straight leg reach the goal (the bound of
+    :func:`usv_formation.metrics.shortest_time`). Not part of the paper's MDP: the trainer's
+    leader learns from eqs. (16) to (21) as they are; every controller of the product, the
+    evaluator and chain tuning command the leader through this.
+    """
+    inside = goal_inside_turning_circle(leader_state, goal_x, goal_y, limits)
+    return np.where(inside, 0.0, turn_rate)
 
 
 def leader_observation(leader_state, goal_x, goal_y):

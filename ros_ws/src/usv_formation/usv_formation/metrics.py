@@ -32,7 +32,7 @@ import numpy as np
 from usv_formation import mdp
 from usv_formation.angles import wrap_angle
 from usv_formation.formation import LEADER
-from usv_formation.kinematics import HEADING, SPEED, X, Y
+from usv_formation.kinematics import HEADING, SPEED, turning_circle, X, Y
 
 SETTLE_DISTANCE_FRACTION = 0.10
 SETTLE_ANGLE = math.radians(5.0)
@@ -121,20 +121,13 @@ def shortest_time(x, y, heading, goal, speed, turn_rate_max, tolerance=5.0,
     distance = math.hypot(gx - x, gy - y)
     if distance <= tolerance:
         return 0.0, True
-    if sample_time is None:
-        radius, lead = speed / turn_rate_max, 0.0
-    else:
-        step_turn = turn_rate_max * sample_time
-        if abs(wrap_angle(math.atan2(gy - y, gx - x) - heading)) <= step_turn:
-            return (distance - tolerance) / speed, True
-        radius = speed * sample_time / (2.0 * math.sin(step_turn / 2.0))
-        lead = step_turn / 2.0
+    if sample_time is not None and (abs(wrap_angle(math.atan2(gy - y, gx - x) - heading))
+                                    <= turn_rate_max * sample_time):
+        return (distance - tolerance) / speed, True
     best = math.inf
     for side in (1.0, -1.0):
-        start_heading = heading + side * lead
-        # Centre of the turning circle on this side (left: +1, counter-clockwise).
-        cx = x - side * radius * math.sin(start_heading)
-        cy = y + side * radius * math.cos(start_heading)
+        cx, cy, radius = (float(value) for value in turning_circle(
+            x, y, heading, side, speed, turn_rate_max, sample_time))
         centre_distance = math.hypot(gx - cx, gy - cy)
         if centre_distance < radius:
             # Inside a turning circle a turn-turn path can beat every turn-straight path.

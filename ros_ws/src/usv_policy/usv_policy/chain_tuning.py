@@ -470,13 +470,22 @@ class ChainRollout:
         return accel, torch.cat([leader_turn, follower_turn_rate], 1)
 
     def leader_turn(self, leader, goal):
-        """Return the leader actor's turn rate ``(K, 1)`` at its states ``(K, 4)``."""
+        """Return the leader's turn rate ``(K, 1)`` at its states ``(K, 4)``.
+
+        Its actor's, held at 0 while the goal is inside its turning circle as the product's
+        leader holds it (:func:`usv_formation.mdp.escape_turning_circle`), decided by the same
+        core test on the states' values.
+        """
         bearing = torch.atan2(goal[:, 1] - leader[:, kinematics.Y],
                               goal[:, 0] - leader[:, kinematics.X])
         with torch.no_grad():
-            return self.leader(
+            turn = self.leader(
                 wrap_angle(bearing - leader[:, kinematics.HEADING])[:, None].float()
             ).to(self.dtype)
+        leader_values, goal_values = leader.detach().numpy(), goal.detach().numpy()
+        inside = mdp.goal_inside_turning_circle(leader_values, goal_values[:, 0],
+                                                goal_values[:, 1], self.limits)
+        return turn.masked_fill(torch.as_tensor(inside)[:, None], 0.0)
 
     def leader_plans(self, leader, goal, samples):
         """Return the leader's turn commands at its next ``samples`` samples, ``(K, samples)``.

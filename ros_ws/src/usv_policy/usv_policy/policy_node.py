@@ -130,7 +130,7 @@ class VesselController:
         if self.kind == 'ddpg':
             from usv_policy.rollout import leader_law
 
-            turn_rate_of = leader_law(self.prepare(LEADER), goal)
+            turn_rate_of = leader_law(self.prepare(LEADER), goal, self.limits)
         else:
             goal_xy = np.asarray(goal)
 

@@ -30,7 +30,8 @@ def vessel_command(actor, role, own_state, followed_state=None, goal=None, slot=
         followed_state: ``(4,)`` of the followed vessel (followers).
         goal: ``(x, y)`` (leader).
         slot: ``(distance, angle)`` in m and rad (followers).
-        limits: :class:`usv_formation.kinematics.VesselLimits` (followers: formation speed).
+        limits: :class:`usv_formation.kinematics.VesselLimits` (followers: formation speed;
+            leader: its turn limit, for :func:`usv_formation.mdp.escape_turning_circle`).
         follower_layout: the follower observation layout the actor was trained on.
         followed_previous: ``(4,)`` of the followed vessel one sample earlier, or ``None``
             (layout ``'relative_rate'``).
@@ -46,8 +47,10 @@ def vessel_command(actor, role, own_state, followed_state=None, goal=None, slot=
         ``(accel, turn_rate)`` as floats; the leader's acceleration is 0.
     """
     if role == LEADER:
-        observation = mdp.leader_observation(np.asarray(own_state), goal[0], goal[1])
-        return 0.0, float(actor(observation)[0])
+        own_state = np.asarray(own_state)
+        turn_rate = actor(mdp.leader_observation(own_state, goal[0], goal[1]))[0]
+        return 0.0, float(mdp.escape_turning_circle(turn_rate, own_state, goal[0], goal[1],
+                                                    limits))
     distance, angle = slot
     observation = mdp.follower_observation(
         np.asarray(own_state), np.asarray(followed_state), SIDE_OF_ROLE[role], distance,
@@ -91,8 +94,8 @@ class DdpgController:
         accel, turn_rate = np.zeros(count), np.zeros(count)
         plan = None
         if self.plan_horizon:
-            plan = self._planner.plan(leader_law(self.actors[LEADER], goal), state[0],
-                                      tuple(goal))
+            plan = self._planner.plan(leader_law(self.actors[LEADER], goal, self.limits),
+                                      state[0], tuple(goal))
         if previous is None:
             self._own_plans = {}
         own_plans = {}
@@ -116,10 +119,10 @@ class DdpgController:
         return accel, turn_rate
 
 
-def leader_law(actor, goal):
+def leader_law(actor, goal, limits):
     """Return the leader actor's law towards ``goal``: ``turn_rate_of(state) -> rad/s``."""
     def turn_rate_of(state):
-        return vessel_command(actor, LEADER, state, goal=goal)[1]
+        return vessel_command(actor, LEADER, state, goal=goal, limits=limits)[1]
     return turn_rate_of
 
 
