@@ -1,9 +1,9 @@
 """The open-loop bound scores the evaluator's run and only ever improves on it."""
 
-import importlib.util
 import json
 import os
 
+from _benchmarks import load_benchmark
 import pytest
 from usv_formation import kinematics, metrics
 from usv_formation.formation import load_formation
@@ -11,10 +11,7 @@ from usv_policy.evaluate import model_follower_layout
 from usv_policy.rollout import DdpgController, run_formation
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-SPEC = importlib.util.spec_from_file_location(
-    'open_loop_bound', os.path.join(ROOT, 'benchmarks', 'open_loop_bound.py'))
-open_loop_bound = importlib.util.module_from_spec(SPEC)
-SPEC.loader.exec_module(open_loop_bound)
+open_loop_bound = load_benchmark('open_loop_bound')
 
 
 def test_bound_starts_from_the_evaluators_run_and_lowers_the_bar_score(tmp_path):

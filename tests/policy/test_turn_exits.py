@@ -1,10 +1,10 @@
 """The turn-exit report finds the leader's last turn and relates each miss to it."""
 
-import importlib.util
 import json
 import math
 import os
 
+from _benchmarks import load_benchmark
 import numpy as np
 import pytest
 from usv_formation import kinematics, metrics
@@ -12,10 +12,7 @@ from usv_formation.formation import load_formation
 from usv_policy.evaluate import evaluate
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-SPEC = importlib.util.spec_from_file_location(
-    'turn_exits', os.path.join(ROOT, 'benchmarks', 'turn_exits.py'))
-turn_exits = importlib.util.module_from_spec(SPEC)
-SPEC.loader.exec_module(turn_exits)
+turn_exits = load_benchmark('turn_exits')
 LIMITS = kinematics.VesselLimits.from_yaml(os.path.join(ROOT, 'params', 'vessels.yaml'))
 CASE1 = os.path.join(ROOT, 'params', 'formations', 'case1.yaml')
 
