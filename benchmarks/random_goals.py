@@ -40,8 +40,10 @@ def draw_goals(count, seed):
 def summarize_formation(formation, runs, limits):
     """Return one formation's line of the report from its evaluator rows ``runs``."""
     leader_start = formation.initial_state()[0]
-    inside_circle = [bool(mdp.goal_inside_turning_circle(leader_start, *run['goal'], limits))
-                     for run in runs]
+    # The vessel limit's circle, the one the time ratio's bound is drawn with.
+    inside_circle = [bool(mdp.goal_inside_turning_circle(
+        leader_start, *run['goal'], limits.leader_turn_rate_max, limits.sample_time))
+        for run in runs]
     exact = [run['leader_time_ratio'] for run, inside in zip(runs, inside_circle)
              if run['reached'] and not inside]
     followers = [f for run in runs for f in run['followers'].values()]

@@ -284,14 +284,20 @@ def test_goals_inside_the_leaders_turning_circle_are_told_apart_one_by_one_and_b
     leader = state(250.0, 250.0, 5.0, 90.0)
     goals = np.array(INSIDE_GOALS + OUTSIDE_GOALS)
     expected = [True] * len(INSIDE_GOALS) + [False] * len(OUTSIDE_GOALS)
-    assert [bool(mdp.goal_inside_turning_circle(leader, gx, gy, limits))
+    bound = (limits.leader_turn_rate_max, limits.sample_time)
+    assert [bool(mdp.goal_inside_turning_circle(leader, gx, gy, *bound))
             for gx, gy in goals] == expected
     batched = mdp.goal_inside_turning_circle(np.stack([leader] * len(goals)), goals[:, 0],
-                                             goals[:, 1], limits)
+                                             goals[:, 1], *bound)
     assert batched.tolist() == expected
     held = mdp.escape_turning_circle(np.full(len(goals), 0.05), np.stack([leader] * len(goals)),
-                                     goals[:, 0], goals[:, 1], limits)
+                                     goals[:, 0], goals[:, 1], *bound)
     assert held.tolist() == [0.0] * len(INSIDE_GOALS) + [0.05] * len(OUTSIDE_GOALS)
+    # A leader bounded below its vessel limit turns on a wider circle: 150 m to the right of
+    # it, beyond the 143.2 m of 4 deg/s, is inside that of 3.5 deg/s (163.7 m across).
+    beside = (400.0, 250.0)
+    assert not mdp.goal_inside_turning_circle(leader, *beside, *bound)
+    assert mdp.goal_inside_turning_circle(leader, *beside, math.radians(3.5), 1.0)
 
 
 @pytest.mark.parametrize('goal', INSIDE_GOALS)

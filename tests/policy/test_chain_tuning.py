@@ -238,7 +238,8 @@ def test_the_leader_leaves_its_turning_circle_in_the_rollout_as_in_the_evaluator
     # towards it at once would circle it (tests/core), holding course first reaches it.
     formation = load_formation(os.path.join(ROOT, 'params', 'formations', 'case1.yaml'))
     goal = (303.0, 196.0)
-    assert mdp.goal_inside_turning_circle(formation.initial_state()[0], *goal, LIMITS)
+    assert mdp.goal_inside_turning_circle(formation.initial_state()[0], *goal,
+                                          LIMITS.leader_turn_rate_max, LIMITS.sample_time)
     expected = roll_as_the_evaluator(shipped_rollout(formation), formation, goal, MODELS)[0]
     assert mdp.goal_distance(expected[-1, 0], *goal) <= 5.0
     assert len(expected) < 300

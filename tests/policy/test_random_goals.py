@@ -30,7 +30,8 @@ def test_the_report_counts_the_evaluators_runs_and_every_leader_arrives(tmp_path
     goals = random_goals.draw_goals(13, 0)
     assert report['goals'] == [list(goal) for goal in goals]
     start = load_formation(CASE1).initial_state()[0]
-    inside = [mdp.goal_inside_turning_circle(start, *goal, LIMITS) for goal in goals]
+    inside = [mdp.goal_inside_turning_circle(start, *goal, LIMITS.leader_turn_rate_max,
+                                             LIMITS.sample_time) for goal in goals]
     assert sum(inside) == 3
     runs = evaluate([CASE1], goals, 'ddpg', MODELS, random_goals.STEP_LIMIT, LIMITS)[0]
     line, = report['formations']

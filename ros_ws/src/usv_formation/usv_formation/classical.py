@@ -71,7 +71,7 @@ def leader_action(leader_state, goal, limits, gains=ClassicalGains()):
     turn_rate = np.clip(gains.leader_gain * error / limits.sample_time,
                         -limits.leader_turn_rate_max, limits.leader_turn_rate_max)
     return mdp.escape_turning_circle(turn_rate, leader_state, goal[..., 0], goal[..., 1],
-                                     limits)
+                                     limits.leader_turn_rate_max, limits.sample_time)
 
 
 def predict_followed(followed_state, followed_previous, sample_time):

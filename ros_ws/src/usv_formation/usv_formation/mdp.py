@@ -139,20 +139,23 @@ def goal_distance(leader_state, goal_x, goal_y):
     return np.hypot(goal_x - leader_state[..., X], goal_y - leader_state[..., Y])
 
 
-def goal_inside_turning_circle(leader_state, goal_x, goal_y, limits):
+def goal_inside_turning_circle(leader_state, goal_x, goal_y, turn_rate_max, sample_time):
     """Whether the goal lies inside the leader's sampled turning circle on the goal's side.
 
-    Eq. (16) gives the leader its bearing error alone, so a leader that turns towards such a
-    goal at its limit runs around it for ever (:func:`escape_turning_circle`).
+    ``turn_rate_max`` (rad/s) is the leader's own bound: its vessel limit, or the tighter one
+    of an actor trained with ``leader_turn_rate_cap_deg``. Eq. (16) gives the leader its
+    bearing error alone, so a leader that turns towards such a goal at that bound runs around
+    it for ever (:func:`escape_turning_circle`).
     """
     side = np.where(goal_bearing_error(leader_state, goal_x, goal_y) >= 0.0, 1.0, -1.0)
     cx, cy, radius = turning_circle(leader_state[..., X], leader_state[..., Y],
                                     leader_state[..., HEADING], side, leader_state[..., SPEED],
-                                    limits.leader_turn_rate_max, limits.sample_time)
+                                    turn_rate_max, sample_time)
     return np.hypot(goal_x - cx, goal_y - cy) < radius
 
 
-def escape_turning_circle(turn_rate, leader_state, goal_x, goal_y, limits):
+def escape_turning_circle(turn_rate, leader_state, goal_x, goal_y, turn_rate_max,
+                          sample_time):
     """Return the leader's ``turn_rate``, 0 (hold course) while the goal is inside its turn.
 
     Holding course moves the turning circle on until the goal lies on or outside it, where a
@@ -161,7 +164,8 @@ def escape_turning_circle(turn_rate, leader_state, goal_x, goal_y, limits):
     leader learns from eqs. (16) to (21) as they are; every controller of the product, the
     evaluator and chain tuning command the leader through this.
     """
-    inside = goal_inside_turning_circle(leader_state, goal_x, goal_y, limits)
+    inside = goal_inside_turning_circle(leader_state, goal_x, goal_y, turn_rate_max,
+                                        sample_time)
     return np.where(inside, 0.0, turn_rate)
 
 

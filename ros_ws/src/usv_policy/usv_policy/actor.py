@@ -173,7 +173,8 @@ class Actor:
 
     Attributes:
         role, path, metadata, layout (:class:`usv_formation.mdp.ObservationLayout`),
-        module (the TorchScript module).
+        module (the TorchScript module), action_max (each action's physical bound, from the
+        validated metadata: the leader's may be tighter than its vessel limit).
     """
 
     def __init__(self, path, metadata, layout, module):
@@ -182,6 +183,7 @@ class Actor:
         self.role = metadata['role']
         self.layout = layout
         self.module = module
+        self.action_max = [float(action['max']) for action in metadata['actions']]
 
     def __call__(self, observation):
         """``(D,)`` or ``(B, D)`` raw observation -> ``(A,)`` or ``(B, A)`` float64 action."""

@@ -483,8 +483,9 @@ class ChainRollout:
                 wrap_angle(bearing - leader[:, kinematics.HEADING])[:, None].float()
             ).to(self.dtype)
         leader_values, goal_values = leader.detach().numpy(), goal.detach().numpy()
-        inside = mdp.goal_inside_turning_circle(leader_values, goal_values[:, 0],
-                                                goal_values[:, 1], self.limits)
+        inside = mdp.goal_inside_turning_circle(
+            leader_values, goal_values[:, 0], goal_values[:, 1],
+            float(self.leader.action_bound[0]), self.limits.sample_time)
         return turn.masked_fill(torch.as_tensor(inside)[:, None], 0.0)
 
     def leader_plans(self, leader, goal, samples):

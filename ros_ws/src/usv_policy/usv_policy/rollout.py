@@ -31,7 +31,7 @@ def vessel_command(actor, role, own_state, followed_state=None, goal=None, slot=
         goal: ``(x, y)`` (leader).
         slot: ``(distance, angle)`` in m and rad (followers).
         limits: :class:`usv_formation.kinematics.VesselLimits` (followers: formation speed;
-            leader: its turn limit, for :func:`usv_formation.mdp.escape_turning_circle`).
+            leader: the sample time of :func:`usv_formation.mdp.escape_turning_circle`).
         follower_layout: the follower observation layout the actor was trained on.
         followed_previous: ``(4,)`` of the followed vessel one sample earlier, or ``None``
             (layout ``'relative_rate'``).
@@ -50,7 +50,7 @@ def vessel_command(actor, role, own_state, followed_state=None, goal=None, slot=
         own_state = np.asarray(own_state)
         turn_rate = actor(mdp.leader_observation(own_state, goal[0], goal[1]))[0]
         return 0.0, float(mdp.escape_turning_circle(turn_rate, own_state, goal[0], goal[1],
-                                                    limits))
+                                                    actor.action_max[0], limits.sample_time))
     distance, angle = slot
     observation = mdp.follower_observation(
         np.asarray(own_state), np.asarray(followed_state), SIDE_OF_ROLE[role], distance,
