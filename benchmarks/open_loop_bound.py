@@ -12,11 +12,15 @@ does, and gradient descent finds a local optimum. So the result is an achievable
 a proof of the best one: a follower that the bound puts inside the bar and the actors leave
 outside is missed by the controller, not by the physics (speed, acceleration and turn-rate
 limits). The objective has no separation term; both runs' closest approach of two vessels
-is reported beside the errors. Usage::
+is reported beside the errors.
+
+With ``--rank-by-rank`` the followers are optimised one rank at a time, each rank for its
+own score with the ranks ahead fixed (:func:`bound`): what is left outside the bar then
+needs a vessel to give up some of its own score for the ranks behind it. Usage::
 
     python benchmarks/open_loop_bound.py --formation params/formations/diamond8.yaml
         --goal 480,300 [--goal X,Y ...] [--models models] [--iterations 3000]
-        [--json output/open_loop_bound.json]
+        [--rank-by-rank] [--json output/open_loop_bound.json]
 
 (one command line).
 """
@@ -91,10 +95,13 @@ def scored(formation, states, goal, limits):
              for vid, f in summary['followers'].items()}, summary['min_separation_m'])
 
 
-def bound(formation, goal, limits, models, iterations, lr):
-    """Optimise one run's follower actions; return the actors' and the bound's scores.
+def actors_run(formation, goal, limits, models):
+    """Run the actors once; return the replaying rollout of their actions and the run.
 
-    ``models`` is :func:`load_models`' triple.
+    Returns ``(rollout, run_args, states)``: an :class:`OpenLoopRollout` whose free actions
+    (``requires_grad``) start as the followers' actors' commands, the arguments of its
+    ``run`` that replay them, and the actors' states ``(S + 1, 1, N, 4)``. ``models`` is
+    :func:`load_models`' triple.
     """
     layout, leader, followers = models
     topology = formation.topology()
@@ -107,44 +114,102 @@ def bound(formation, goal, limits, models, iterations, lr):
     with torch.no_grad():
         states, active = actors.run(start, distance, angle, target, STEP_LIMIT, GOAL_TOLERANCE)
         samples = int(active[:, 0].sum())
-        states = states[:samples]
         accel, turn_rate = zip(*actors.commands[:samples - 1])
     accel = torch.cat(accel)[:, 1:].clone().requires_grad_(True)
     turn_rate = torch.cat(turn_rate)[:, 1:].clone().requires_grad_(True)
     rollout = OpenLoopRollout(formation, limits, leader, layout, accel, turn_rate)
+    clip_to_bounds(rollout)
+    return rollout, (start, distance, angle, target, samples - 1), states[:samples]
+
+
+def bound(formation, goal, limits, models, iterations, lr, rank_by_rank=False):
+    """Optimise one run's follower actions; return the actors' and the bound's scores.
+
+    ``models`` is :func:`load_models`' triple. With ``rank_by_rank`` the followers of rank
+    1 are optimised first, for their own score, then those of rank 2 behind them with rank
+    1's actions fixed, and so on: no vessel gives anything up for the ranks behind it, which
+    is the most a controller can do that knows nothing of the vessels behind it and serves
+    its own score (each follower's policy node sees only itself and the vessel it follows).
+    """
+    rollout, run_args, states = actors_run(formation, goal, limits, models)
     config = chain_tuning.ChainTuningConfig(objective='bar')
-    optimizer = torch.optim.Adam([accel, turn_rate], lr=lr)
-    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, iterations)
-    accel_max, turn_rate_max = rollout.bounds.accel_max[1:], rollout.bounds.turn_rate_max[1:]
-    losses, best = [], (float('inf'), None)
-    for _ in range(iterations):
-        run_states, run_active = rollout.run(start, distance, angle, target, samples - 1,
-                                             GOAL_TOLERANCE)
-        loss = chain_tuning.chain_loss(*rollout.errors(run_states, distance, angle),
-                                       run_active, config)
-        losses.append(float(loss.detach()))
-        if losses[-1] < best[0]:
-            # Adam's first steps can raise the loss; the bound is the best point visited,
-            # so it is never worse than the actors' own actions (the first point).
-            best = (losses[-1], (accel.detach().clone(), turn_rate.detach().clone()))
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-        schedule.step()
-        with torch.no_grad():
-            # Eq. (1) clips the actions; keeping them in bounds keeps their gradient alive.
-            accel.copy_(torch.maximum(torch.minimum(accel, accel_max), -accel_max))
-            turn_rate.copy_(torch.maximum(torch.minimum(turn_rate, turn_rate_max),
-                                          -turn_rate_max))
+    ranks = follower_ranks(formation.topology())
+    every = torch.ones(len(ranks), dtype=torch.bool)
+    groups = ([ranks == rank for rank in range(1, int(ranks.max()) + 1)] if rank_by_rank
+              else [every])
     with torch.no_grad():
-        rollout.accel, rollout.turn_rate = best[1]
-        final, _ = rollout.run(start, distance, angle, target, samples - 1, GOAL_TOLERANCE)
+        actors_loss = group_loss(rollout, run_args, config, every)
+    for group in groups:
+        descend(rollout, run_args, config, group, iterations, lr)
+    with torch.no_grad():
+        open_loop_loss = group_loss(rollout, run_args, config, every)
+        final, _ = rollout.run(*run_args, GOAL_TOLERANCE)
     actors_errors, actors_separation = scored(formation, states[:, 0].numpy(), goal, limits)
     bound_errors, bound_separation = scored(formation, final[:, 0].numpy(), goal, limits)
-    return {'steps': samples - 1, 'actors': actors_errors, 'open_loop': bound_errors,
+    return {'steps': run_args[-1], 'actors': actors_errors, 'open_loop': bound_errors,
             'actors_min_separation_m': actors_separation,
             'open_loop_min_separation_m': bound_separation,
-            'actors_loss': losses[0], 'open_loop_loss': best[0]}
+            'actors_loss': float(actors_loss), 'open_loop_loss': float(open_loop_loss)}
+
+
+def follower_ranks(topology):
+    """Each follower's rank, ``(F,)``: 1 behind the leader, 2 behind a rank-1 vessel, ..."""
+    rank = [0] * len(topology.followed)
+    for vessel in range(1, len(rank)):
+        ahead, depth = vessel, 0
+        while not topology.is_leader[ahead]:
+            ahead, depth = topology.followed[ahead], depth + 1
+        rank[vessel] = depth
+    return torch.tensor(rank[1:])
+
+
+def clip_to_bounds(rollout):
+    """Clip the rollout's free actions to the followers' bounds, in place.
+
+    Eq. (1) clips them anyway; kept in bounds, their gradient stays alive.
+    """
+    accel_max, turn_rate_max = rollout.bounds.accel_max[1:], rollout.bounds.turn_rate_max[1:]
+    with torch.no_grad():
+        rollout.accel.copy_(torch.maximum(torch.minimum(rollout.accel, accel_max), -accel_max))
+        rollout.turn_rate.copy_(torch.maximum(torch.minimum(rollout.turn_rate, turn_rate_max),
+                                              -turn_rate_max))
+
+
+def group_loss(rollout, run_args, config, group):
+    """Return the bar's score of the followers in ``group`` (a mask) on the rollout's actions."""
+    states, active = rollout.run(*run_args, GOAL_TOLERANCE)
+    distance_error, angle_error = rollout.errors(states, run_args[1], run_args[2])
+    return chain_tuning.chain_loss(distance_error[..., group], angle_error[..., group],
+                                   active, config)
+
+
+def descend(rollout, run_args, config, group, iterations, lr):
+    """Adam on the actions of the followers in ``group`` (a mask) for their score alone.
+
+    The other followers' actions stay as they are. The best point visited is left in the
+    rollout's actions: Adam's first steps can raise the loss, so the result is never worse
+    than the start.
+    """
+    accel, turn_rate = rollout.accel, rollout.turn_rate
+    optimizer = torch.optim.Adam([accel, turn_rate], lr=lr)
+    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, iterations)
+    best = (float('inf'), None)
+    for _ in range(iterations):
+        loss = group_loss(rollout, run_args, config, group)
+        if float(loss.detach()) < best[0]:
+            best = (float(loss.detach()), (accel.detach().clone(), turn_rate.detach().clone()))
+        optimizer.zero_grad()
+        loss.backward()
+        # The vessels ahead of the group steer its score too; with their gradient at zero
+        # from the first step, Adam's moments and so its steps of their actions stay zero.
+        accel.grad[:, ~group] = 0.0
+        turn_rate.grad[:, ~group] = 0.0
+        optimizer.step()
+        schedule.step()
+        clip_to_bounds(rollout)
+    with torch.no_grad():
+        accel.copy_(best[1][0])
+        turn_rate.copy_(best[1][1])
 
 
 def main(argv=None):
@@ -158,6 +223,8 @@ def main(argv=None):
     parser.add_argument('--iterations', type=int, default=3000)
     parser.add_argument('--lr', type=float, default=3e-3, help='Adam step (m/s^2 and rad/s)')
     parser.add_argument('--json', default=os.path.join('output', 'open_loop_bound.json'))
+    parser.add_argument('--rank-by-rank', action='store_true',
+                        help='optimise rank 1 for its own score, then rank 2 behind it, ...')
     args = parser.parse_args(argv)
     if args.iterations < 1 or not args.lr > 0.0:
         parser.error('--iterations must be >= 1 and --lr > 0')
@@ -175,7 +242,8 @@ def main(argv=None):
     runs = []
     for formation in formations:
         for goal in args.goal:
-            result = bound(formation, goal, limits, models, args.iterations, args.lr)
+            result = bound(formation, goal, limits, models, args.iterations, args.lr,
+                           args.rank_by_rank)
             runs.append({'formation': formation.name, 'goal': list(goal), **result})
             for vid, actor in result['actors'].items():
                 best = result['open_loop'][vid]
@@ -192,6 +260,7 @@ def main(argv=None):
           f'{counts["open_loop"]}/{total}')
     report = {'runs': runs, 'inside': counts, 'followers': total, 'models': args.models,
               'iterations': args.iterations, 'lr': args.lr,
+              'rank_by_rank': args.rank_by_rank,
               'wall_time_s': round(time.time() - started, 1),
               'machine': {'platform': platform.platform(), 'cpus': os.cpu_count(),
                           'torch': torch.__version__}}

@@ -5,8 +5,10 @@ import os
 
 from _benchmarks import load_benchmark
 import pytest
+import torch
 from usv_formation import kinematics, metrics
 from usv_formation.formation import load_formation
+from usv_policy import chain_tuning
 from usv_policy.evaluate import model_follower_layout
 from usv_policy.rollout import DdpgController, run_formation
 
@@ -53,3 +55,29 @@ def test_bad_files_and_options_are_refused_before_any_run(tmp_path, capsys):
     assert not (tmp_path / 'out.json').exists()
     with pytest.raises(SystemExit):
         open_loop_bound.main(['--formation', missing, '--goal', '1,2', '--iterations', '0'])
+
+
+def test_rank_by_rank_moves_one_rank_and_leaves_the_ranks_ahead_as_they_are():
+    limits = kinematics.VesselLimits.from_yaml(os.path.join(ROOT, 'params', 'vessels.yaml'))
+    formations = os.path.join(ROOT, 'params', 'formations')
+    echelon = load_formation(os.path.join(formations, 'echelon4.yaml'))
+    assert open_loop_bound.follower_ranks(echelon.topology()).tolist() == [1, 2, 3]
+    formation = load_formation(os.path.join(formations, 'case2.yaml'))
+    ranks = open_loop_bound.follower_ranks(formation.topology())
+    assert ranks.tolist() == [1, 1, 2, 2]
+    models = open_loop_bound.load_models(os.path.join(ROOT, 'models'), limits)
+    rollout, run_args, _ = open_loop_bound.actors_run(formation, (480.0, 300.0), limits, models)
+    config = chain_tuning.ChainTuningConfig(objective='bar')
+    behind = ranks == 2
+    accel, turn_rate = rollout.accel.detach().clone(), rollout.turn_rate.detach().clone()
+    with torch.no_grad():
+        before = open_loop_bound.group_loss(rollout, run_args, config, behind)
+        ahead_before = open_loop_bound.group_loss(rollout, run_args, config, ~behind)
+    open_loop_bound.descend(rollout, run_args, config, behind, 30, 3e-3)
+    # The second rank's score pulls on the first rank's actions too; they must not move.
+    assert torch.equal(rollout.accel[:, ~behind], accel[:, ~behind])
+    assert torch.equal(rollout.turn_rate[:, ~behind], turn_rate[:, ~behind])
+    assert not torch.equal(rollout.turn_rate[:, behind], turn_rate[:, behind])
+    with torch.no_grad():
+        assert open_loop_bound.group_loss(rollout, run_args, config, behind) < before
+        assert open_loop_bound.group_loss(rollout, run_args, config, ~behind) == ahead_before
