@@ -54,11 +54,22 @@ class OpenLoopRollout(chain_tuning.ChainRollout):
         self.accel = accel
         self.turn_rate = turn_rate
         self.sample = 0
+        self.leader_plan_cache = None
 
     def run(self, state, distance, angle, goal, steps, goal_tolerance):
         """Replay from the first sample; see :meth:`ChainRollout.run`."""
         self.sample = 0
         return super().run(state, distance, angle, goal, steps, goal_tolerance)
+
+    def leader_plans(self, leader, goal, samples):
+        """Return the leader's plans of :meth:`ChainRollout.leader_plans`, rolled out once.
+
+        The leader ignores its followers, so every replay from the same start and goal
+        gives it the same path.
+        """
+        if self.leader_plan_cache is None or self.leader_plan_cache.shape[1] < samples:
+            self.leader_plan_cache = super().leader_plans(leader, goal, samples)
+        return self.leader_plan_cache[:, :samples]
 
     def actions(self, state, previous, distance, angle, goal, leader_plan=None,
                 followed_own_plan=None):
