@@ -15,8 +15,9 @@ limits). The objective has no separation term; both runs' closest approach of tw
 is reported beside the errors.
 
 With ``--rank-by-rank`` the followers are optimised one rank at a time, each rank for its
-own score with the ranks ahead fixed (:func:`bound`): what is left outside the bar then
-needs a vessel to give up some of its own score for the ranks behind it. Usage::
+own score with the ranks ahead fixed (:func:`bound`): a follower that the joint bound puts
+inside and this one leaves outside needs the vessels ahead to give up some of their own
+score for it. Usage::
 
     python benchmarks/open_loop_bound.py --formation params/formations/diamond8.yaml
         --goal 480,300 [--goal X,Y ...] [--models models] [--iterations 3000]
@@ -138,9 +139,9 @@ def bound(formation, goal, limits, models, iterations, lr, rank_by_rank=False):
 
     ``models`` is :func:`load_models`' triple. With ``rank_by_rank`` the followers of rank
     1 are optimised first, for their own score, then those of rank 2 behind them with rank
-    1's actions fixed, and so on: no vessel gives anything up for the ranks behind it, which
-    is the most a controller can do that knows nothing of the vessels behind it and serves
-    its own score (each follower's policy node sees only itself and the vessel it follows).
+    1's actions fixed, and so on: no vessel gives anything up for the ranks behind it, as a
+    controller that serves its own score and knows nothing of the vessels behind it would
+    not (each follower's policy node sees only itself and the vessel it follows).
     """
     rollout, run_args, states = actors_run(formation, goal, limits, models)
     config = chain_tuning.ChainTuningConfig(objective='bar')
