@@ -14,6 +14,7 @@ added_input_scale: 10.0    # input gain of the widened plan inputs (rad/s: 0.07 
 
 # Episodes, drawn by the DDPG trainer's env (the names of TrainConfig's fields)
 formation: params/formations/training_diamond.yaml  # diamond8's chains at the training slots
+alternate_formations: []   # rolled out in turn with it, one per iteration (session 28)
 vessels: params/vessels.yaml
 num_envs: 32               # rollouts per gradient step
 max_steps: 90              # samples per rollout (a copy stops counting where its leader arrives)

@@ -469,9 +469,29 @@ def tune_interrupted_at_the_third_iteration(tmp_path, monkeypatch, name, *overri
         monkeypatch.setattr(chain_tuning, 'summarize_batch', summarize)
 
 
-def test_resume_after_ctrl_c_continues_exactly(tmp_path, monkeypatch):
-    assert tune(tmp_path, 'whole') == 0
-    assert tune_interrupted_at_the_third_iteration(tmp_path, monkeypatch, 'split') == 130
+ECHELONS = os.path.join(ROOT, 'params', 'formations', 'training_echelons.yaml')
+
+
+def test_alternate_formations_are_rolled_out_in_turn(tmp_path, monkeypatch):
+    run = chain_tuning.ChainRollout.run
+    followers_rolled = []
+
+    def counting_run(rollout, state, *args):
+        followers_rolled.append(state.shape[1] - 1)
+        return run(rollout, state, *args)
+
+    monkeypatch.setattr(chain_tuning.ChainRollout, 'run', counting_run)
+    # training_diamond has 7 followers, training_echelons 6.
+    assert tune(tmp_path, 'turns', '--set', f'alternate_formations=[{ECHELONS}]',
+                '--set', 'validation_envs=0') == 0
+    assert followers_rolled == [7, 6, 7, 6]
+
+
+@pytest.mark.parametrize('overrides', [(), ('--set', f'alternate_formations=[{ECHELONS}]')])
+def test_resume_after_ctrl_c_continues_exactly(tmp_path, monkeypatch, overrides):
+    assert tune(tmp_path, 'whole', *overrides) == 0
+    assert tune_interrupted_at_the_third_iteration(tmp_path, monkeypatch, 'split',
+                                                   *overrides) == 130
     checkpoint = tmp_path / 'checkpoints' / 'split' / 'latest.pt'
     assert torch.load(checkpoint, weights_only=False)['iteration'] == 2
     assert chain_tuning.main(['--resume', str(checkpoint),
@@ -570,6 +590,7 @@ def test_a_run_of_two_workers_resumes_exactly_and_stops_its_helper_on_ctrl_c(
     ('follower_layout=paper', 'paper'),
     ('workers=0', 'workers'),
     ('workers=5', 'workers'),
+    ('alternate_formations=[/nonexistent/chains.yaml]', '/nonexistent/chains.yaml'),
 ])
 def test_bad_options_are_refused_by_name(tmp_path, capsys, override, named):
     assert tune(tmp_path, 'bad', '--set', override) == 2

@@ -75,6 +75,10 @@ class ChainTuningConfig:
 
     Episodes (the names and meanings of :class:`usv_policy.train.TrainConfig`'s fields):
         formation, vessels: the formation rolled out and the vessel limits.
+        alternate_formations: more formations rolled out in turn with ``formation``:
+            iteration ``i`` rolls out the ``i mod n``-th of ``[formation, *these]``, each
+            formation's episodes drawn by its own env, so that Adam's running averages mix
+            the gradients of several topologies (``[]``: ``formation`` alone).
         num_envs: episodes rolled out together for one gradient step.
         max_steps: samples per rollout; a copy whose leader reaches its goal stops counting.
         goal_tolerance, area: arrival radius (m) and the goal area.
@@ -137,6 +141,7 @@ class ChainTuningConfig:
     follower_layout: str = ''
     added_input_scale: float = 10.0
     formation: str = 'params/formations/training_deep.yaml'
+    alternate_formations: list = field(default_factory=list)
     vessels: str = 'params/vessels.yaml'
     num_envs: int = 32
     max_steps: int = 90
@@ -715,7 +720,8 @@ def run(argv=None):
     limits = kinematics.VesselLimits.from_yaml(config.vessels)
     for role in ('leader', *FOLLOWER_ROLES):
         load_actor(config.init_from, role, model_follower_layout(config.init_from), limits)
-    formation_lib.load_formation(config.formation)
+    for path in (config.formation, *config.alternate_formations):
+        formation_lib.load_formation(path)
     rendezvous = tempfile.mkdtemp(prefix='chain_tune-')
     context = torch.multiprocessing.get_context('spawn')
     helpers = [context.Process(target=helper_main, daemon=True,
@@ -855,24 +861,32 @@ def tune(config, checkpoint, group):
     plan_parameters = [p for predictor in predictors.values() for p in predictor.parameters()]
     plan_optimizer = torch.optim.Adam(plan_parameters, lr=config.plan_lr) if horizon else None
 
-    # Episodes: the trainer's env (goals, slots and start offsets) with this stage's options.
-    formation = formation_lib.load_formation(config.formation)
+    # Episodes: the trainer's env (goals, slots and start offsets) with this stage's options,
+    # one env and one rollout per formation rolled out in turn.
+    formations = [formation_lib.load_formation(path)
+                  for path in (config.formation, *config.alternate_formations)]
     # The env draws the episodes; its observations go unused, so any layout it computes does.
-    envs = TrainingFormation(episode_options(config, 'paper'), formation, limits, rng)
-    rollout = ChainRollout(formation, limits, leader, followers, layout,
-                           state_grad_clip=config.state_grad_clip, predictors=predictors)
+    envs = [TrainingFormation(episode_options(config, 'paper'), formation, limits, rng)
+            for formation in formations]
+    rollouts = [ChainRollout(formation, limits, leader, followers, layout,
+                             state_grad_clip=config.state_grad_clip, predictors=predictors)
+                for formation in formations]
+    # (rollout, episodes) per formation; the validation loss is their mean.
     validation = None
     if config.validation_envs and lead:
-        validation = draw_episodes(TrainingFormation(
-            episode_options(dataclasses.replace(config, num_envs=config.validation_envs),
-                            'paper'),
-            formation, limits, np.random.default_rng(config.validation_seed)))
+        validation_options = episode_options(
+            dataclasses.replace(config, num_envs=config.validation_envs), 'paper')
+        validation = [(rollout, draw_episodes(TrainingFormation(
+            validation_options, formation, limits,
+            np.random.default_rng(config.validation_seed))))
+            for formation, rollout in zip(formations, rollouts)]
     # (iteration, validation loss) rows, and the lowest one's followers.
     validations, best = [], {'iteration': None, 'loss': math.inf, 'followers': None}
 
     def validate(iteration):
         with torch.no_grad():
-            loss = float(batch_loss(rollout, validation, config)[0])
+            loss = float(np.mean([float(batch_loss(rollout, episodes, config)[0])
+                                  for rollout, episodes in validation]))
         validations.append((iteration, loss))
         if loss < best['loss']:
             # The predictors of the same iteration: the plans those followers were fed.
@@ -893,7 +907,8 @@ def tune(config, checkpoint, group):
         optimizer.load_state_dict(checkpoint['optimizer'])
         schedule.load_state_dict(checkpoint['schedule'])
         rng.bit_generator.state = checkpoint['numpy_rng']
-        envs.env._rng.bit_generator.state = checkpoint['env_rng']
+        for env, state in zip(envs, checkpoint['env_rngs'], strict=True):
+            env.env._rng.bit_generator.state = state
         start, elapsed_before = checkpoint['iteration'], checkpoint['elapsed']
         history = checkpoint['history']
         validations[:] = checkpoint['validations']
@@ -912,7 +927,7 @@ def tune(config, checkpoint, group):
                  'elapsed': elapsed, 'history': history,
                  'optimizer': optimizer.state_dict(), 'schedule': schedule.state_dict(),
                  'numpy_rng': rng.bit_generator.state,
-                 'env_rng': envs.env._rng.bit_generator.state,
+                 'env_rngs': [env.env._rng.bit_generator.state for env in envs],
                  'validations': validations, 'best': best,
                  **{role: followers[role].state_dict() for role in FOLLOWER_ROLES}}
         if horizon:
@@ -929,7 +944,9 @@ def tune(config, checkpoint, group):
         validate(0)
     rows = group.rows(config.num_envs)
     for iteration in range(start, config.iterations):
-        part = tuple(tensor[rows] for tensor in draw_episodes(envs))
+        turn = iteration % len(rollouts)
+        rollout = rollouts[turn]
+        part = tuple(tensor[rows] for tensor in draw_episodes(envs[turn]))
         loss, distance_error, angle_error, active = batch_loss(rollout, part, config,
                                                                group.total)
         optimizer.zero_grad()

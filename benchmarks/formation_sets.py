@@ -1,0 +1,120 @@
+"""Formation sets: the evaluator on the named sets of formations and goals the report scores.
+
+``models/TRAINING.md`` counts the followers inside the bar's 1 m and 2 deg on these sets;
+this script is how those counts are made. The sets, each a list of formations times a list
+of goals:
+
+- ``corner``: case1 to case4 x the four corner goals (the bar's 16 runs).
+- ``other``: case1 to case4 x four other goals.
+- ``untuned``: ``wedge5``, ``column4``, ``diamond8``, ``scattered`` x the other goals.
+- ``held-out``: ``vee6``, ``echelon4`` (session 6) x all eight goals.
+- ``fresh``: ``arrow7``, ``lopsided6``, ``echelon_left4`` (session 16) x all eight.
+- ``unseen``: ``echelon6_tight``, ``zigzag5``, ``vee9`` (session 28; topologies in no
+  training formation) x all eight.
+
+Per set it prints and writes the followers inside the bar, the mean errors, the closest
+approach, the largest leader time ratio, whether every leader arrived, and every follower
+outside the bar. Usage::
+
+    python benchmarks/formation_sets.py [--set NAME ...] [--controller ddpg|classical]
+        [--models models] [--json output/formation_sets.json]
+
+(one command line; without ``--set`` every set).
+"""
+
+import argparse
+import json
+import os
+import sys
+
+from usv_formation import kinematics, metrics
+from usv_formation.formation import CORNER_GOALS
+from usv_policy.evaluate import evaluate
+
+_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+STEP_LIMIT = 300
+OTHER_GOALS = ((480.0, 300.0), (300.0, 20.0), (20.0, 200.0), (150.0, 480.0))
+ALL_GOALS = CORNER_GOALS + OTHER_GOALS
+CASES = ('case1', 'case2', 'case3', 'case4')
+SETS = {
+    'corner': (CASES, CORNER_GOALS),
+    'other': (CASES, OTHER_GOALS),
+    'untuned': (('wedge5', 'column4', 'diamond8', 'scattered'), OTHER_GOALS),
+    'held-out': (('vee6', 'echelon4'), ALL_GOALS),
+    'fresh': (('arrow7', 'lopsided6', 'echelon_left4'), ALL_GOALS),
+    'unseen': (('echelon6_tight', 'zigzag5', 'vee9'), ALL_GOALS),
+}
+
+
+def formation_paths(name):
+    """Return the formation files of set ``name``."""
+    return [os.path.join(_ROOT, 'params', 'formations', f'{formation}.yaml')
+            for formation in SETS[name][0]]
+
+
+def summarize_set(runs):
+    """Return one set's line of the report from its evaluator rows ``runs``."""
+    followers = [(run, vessel, errors) for run in runs
+                 for vessel, errors in run['followers'].items()]
+    outside = [{'formation': run['formation'], 'goal': run['goal'], 'follower': vessel,
+                'mean_abs_distance_error_m': errors['mean_abs_distance_error_m'],
+                'mean_abs_angle_error_deg': errors['mean_abs_angle_error_deg']}
+               for run, vessel, errors in followers
+               if not metrics.inside_bar(errors['mean_abs_distance_error_m'],
+                                         errors['mean_abs_angle_error_deg'])]
+    return {
+        'runs': len(runs), 'followers': len(followers),
+        'followers_inside_bar': len(followers) - len(outside),
+        'mean_abs_distance_error_m': sum(e['mean_abs_distance_error_m']
+                                         for _, _, e in followers) / len(followers),
+        'mean_abs_angle_error_deg': sum(e['mean_abs_angle_error_deg']
+                                        for _, _, e in followers) / len(followers),
+        'min_separation_m': min(run['min_separation_m'] for run in runs),
+        'max_leader_time_ratio': max(run['leader_time_ratio'] for run in runs),
+        'every_goal_reached': all(run['reached'] for run in runs),
+        'outside_bar': outside,
+    }
+
+
+def main(argv=None):
+    """Evaluate every chosen set, print one line per set and its misses, write the JSON."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--set', action='append', dest='sets', choices=tuple(SETS),
+                        help='a set to score, repeatable (default: every set)')
+    parser.add_argument('--controller', choices=('ddpg', 'classical'), default='ddpg')
+    parser.add_argument('--models', default=os.path.join(_ROOT, 'models'))
+    parser.add_argument('--vessels', default=os.path.join(_ROOT, 'params', 'vessels.yaml'))
+    parser.add_argument('--json', default=os.path.join('output', 'formation_sets.json'))
+    args = parser.parse_args(argv)
+    names = args.sets or list(SETS)
+    try:
+        limits = kinematics.VesselLimits.from_yaml(args.vessels)
+        lines = {name: summarize_set(evaluate(formation_paths(name), list(SETS[name][1]),
+                                              args.controller, args.models, STEP_LIMIT,
+                                              limits)[0])
+                 for name in names}
+    except (OSError, ValueError) as error:
+        print(f'formation_sets: error: {error}', file=sys.stderr)
+        return 2
+    for name, line in lines.items():
+        print(f'{name}: {line["followers_inside_bar"]} of {line["followers"]} followers '
+              f'inside; mean {line["mean_abs_distance_error_m"]:.3f} m / '
+              f'{line["mean_abs_angle_error_deg"]:.2f} deg; closest approach '
+              f'{line["min_separation_m"]:.1f} m; time ratio at most '
+              f'{line["max_leader_time_ratio"]:.3f}; every goal reached: '
+              f'{line["every_goal_reached"]}')
+        for miss in line['outside_bar']:
+            print(f'  outside: {miss["formation"]} {miss["follower"]} -> '
+                  f'{miss["goal"][0]:g},{miss["goal"][1]:g}: '
+                  f'{miss["mean_abs_distance_error_m"]:.2f} m '
+                  f'{miss["mean_abs_angle_error_deg"]:.2f} deg')
+    os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
+    with open(args.json, 'w') as out:
+        json.dump({'controller': args.controller, 'models': args.models, 'sets': lines},
+                  out, indent=1)
+    print(f'wrote {args.json}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
