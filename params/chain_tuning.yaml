@@ -36,6 +36,7 @@ angle_scale_deg: 2.0
 objective: bar             # each follower's second-half mean errors, squared ('samples': every sample)
 loss_start: 10             # first sample counted by 'samples'
 outlier_cap: 0.0           # > 0: a follower's mean error beyond it counts linearly, not squared
+infeasible_slot_weight: 1.0  # weight of a follower whose slot fails the steady-turn check
 separation_m: 12.0         # > 0: penalise vessel pairs closer than this, m (0: off)
 separation_weight: 1.0     # ... weight of that penalty
 

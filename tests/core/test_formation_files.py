@@ -3,6 +3,7 @@
 import math
 
 from _paths import formation_file
+import numpy as np
 import pytest
 from usv_formation.formation import (CORNER_GOALS, FormationError, load_formation,
                                      parse_formation, VesselSpec)
@@ -258,3 +259,29 @@ def test_held_out_formations_start_every_follower_nine_to_eleven_metres_off_its_
 @pytest.mark.parametrize('name', ['arrow7', 'lopsided6', 'echelon_left4'])
 def test_fresh_held_out_formations_can_be_held_through_a_long_turn(name):
     assert load_formation(formation_file(name)).slots_beyond_limits(VesselLimits()) == []
+
+
+def test_a_topology_turns_a_batch_of_slots_as_one_formation_each():
+    echelon = load_formation(formation_file('echelon4'))
+    topology = echelon.topology()
+    distance = np.array([topology.distance, [0.0, 20.0, 30.0, 40.0]])
+    angle = np.array([topology.angle, np.radians([0.0, 170.0, 130.0, 150.0])])
+    rate = math.radians(4.0)
+    other = parse_formation({'name': 'other', 'vessels': [
+        {'id': v.id, 'type': v.role, **({'follow': v.follow, 'distance': float(d),
+                                         'angle_deg': math.degrees(a)} if v.follow else {}),
+         'position': [v.x, v.y]}
+        for v, d, a in zip(echelon.vessels, distance[1], angle[1])]})
+    for turn in (rate, -rate, 0.0):
+        speeds = topology.steady_turn_speeds(5.0, turn, distance, angle)
+        assert speeds.shape == (2, 4)
+        assert speeds[0] == pytest.approx(echelon.steady_turn_speeds(5.0, turn), rel=1e-12)
+        assert speeds[1] == pytest.approx(other.steady_turn_speeds(5.0, turn), rel=1e-12)
+    # echelon4's third rank fails the check in a left turn (10.0 m/s needed), no other does.
+    limits = VesselLimits()
+    within = topology.slots_within_limits(limits, distance, angle)
+    assert within[0].tolist() == [True, True, True, False]
+    # The second row's slots, closer in, pass it everywhere.
+    assert within[1].tolist() == [True] * 4 == [
+        not any(vid == v.id for vid, _, _ in other.slots_beyond_limits(limits))
+        for v in other.vessels]

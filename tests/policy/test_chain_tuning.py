@@ -591,6 +591,7 @@ def test_a_run_of_two_workers_resumes_exactly_and_stops_its_helper_on_ctrl_c(
     ('workers=0', 'workers'),
     ('workers=5', 'workers'),
     ('alternate_formations=[/nonexistent/chains.yaml]', '/nonexistent/chains.yaml'),
+    ('infeasible_slot_weight=2', 'infeasible_slot_weight'),
 ])
 def test_bad_options_are_refused_by_name(tmp_path, capsys, override, named):
     assert tune(tmp_path, 'bad', '--set', override) == 2
@@ -630,3 +631,33 @@ def test_separation_penalty_counts_close_pairs_only():
     off = chain_tuning.separation_penalty(states, active,
                                           dataclasses.replace(config, separation_m=0.0))
     assert float(off) == 0.0
+
+
+@pytest.mark.parametrize('objective', ['bar', 'samples'])
+def test_a_follower_of_weight_zero_leaves_the_loss(objective):
+    config = chain_tuning.ChainTuningConfig(objective=objective, loss_start=1)
+    generator = torch.Generator().manual_seed(0)
+    distance, angle = (torch.rand(6, 3, 2, generator=generator) for _ in range(2))
+    active = torch.ones(6, 3)
+    loss = chain_tuning.chain_loss(distance, angle, active, config)
+    ones = chain_tuning.chain_loss(distance, angle, active, config, weight=torch.ones(3, 2))
+    assert float(ones) == pytest.approx(float(loss), rel=1e-6)
+    weight = torch.tensor([[1.0, 0.0], [1.0, 1.0], [1.0, 1.0]])
+    # Follower 1 of rollout 0 left out, in the 'bar' objective's count and the window alike.
+    kept = [(0, 0), (1, 0), (1, 1), (2, 0), (2, 1)]
+    alone = [chain_tuning.chain_loss(distance[:, k:k + 1, f:f + 1], angle[:, k:k + 1, f:f + 1],
+                                     active[:, k:k + 1], config) for k, f in kept]
+    weighted = chain_tuning.chain_loss(distance, angle, active, config, weight=weight)
+    assert float(weighted) == pytest.approx(float(sum(alone)) / len(kept), rel=1e-5)
+
+
+def test_infeasible_slots_are_the_steady_turn_checks():
+    # training_echelons' third ranks need 8.8 m/s at 30 m / 150 deg, under the 9 m/s limit;
+    # at 45 m / 120 deg they need more, and every other slot stays inside.
+    formation = load_formation(ECHELONS)
+    rollout = shipped_rollout(formation)
+    distance = torch.full((2, 6), 30.0)
+    angle = torch.full((2, 6), math.radians(150.0))
+    distance[1, 4:], angle[1, 4:] = 45.0, math.radians(120.0)
+    within = rollout.slots_within_limits(distance, angle)
+    assert within.tolist() == [[True] * 6, [True] * 4 + [False] * 2]

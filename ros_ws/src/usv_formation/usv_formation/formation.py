@@ -99,6 +99,49 @@ class Topology:
         """Indices of the followers."""
         return np.flatnonzero(~self.is_leader)
 
+    def steady_turn_speeds(self, speed, turn_rate, distance=None, angle=None):
+        """Speed (m/s) each vessel needs to hold its slot in a steady turn of the leader.
+
+        The leader runs at ``speed`` m/s and ``turn_rate`` rad/s (> 0 turns left). With every
+        follower in its slot the formation turns as a rigid body about one centre, each
+        vessel heading along its own circle; each slot is set by the heading of the vessel
+        it follows, which in a turn is not the leader's, so the offsets are chained vessel
+        by vessel. ``distance`` and ``angle`` ``(..., N)``, if given, replace the slots
+        (the leader's entries unused), one formation of this topology per leading index.
+        Returns an array ``(..., N)``, leader first.
+        """
+        distance = self.distance if distance is None else np.asarray(distance, dtype=float)
+        angle = self.angle if angle is None else np.asarray(angle, dtype=float)
+        shape = np.broadcast_shapes(distance.shape, angle.shape)
+        if turn_rate == 0.0:
+            return np.full(shape, float(speed))
+        radius = speed / turn_rate
+        # Leader at the origin heading +x; the centre lies on its left (right) for a left
+        # (right) turn, and every vessel's velocity is turn_rate x (position - centre).
+        x, y, heading = np.zeros(shape), np.zeros(shape), np.zeros(shape)
+        for i in self.follower_index:
+            m = self.followed[i]
+            x[..., i], y[..., i] = slot_position(x[..., m], y[..., m], heading[..., m],
+                                                 self.side[i], distance[..., i], angle[..., i])
+            heading[..., i] = np.arctan2(turn_rate * x[..., i], -turn_rate * (y[..., i] - radius))
+        return abs(turn_rate) * np.hypot(x, y - radius)
+
+    def slots_within_limits(self, limits, distance=None, angle=None):
+        """Whether each vessel's slot can be held through a long turn at the leader's limit.
+
+        ``limits`` is a :class:`usv_formation.kinematics.VesselLimits`; ``distance`` and
+        ``angle`` as in :meth:`steady_turn_speeds`. Returns booleans ``(..., N)``: True
+        where the speed needed in a left and in a right turn at the formation speed and the
+        leader's maximum turn rate is inside the followers' speed range (the leader: True).
+        """
+        within = True
+        for sign in (1.0, -1.0):
+            speeds = self.steady_turn_speeds(limits.formation_speed,
+                                             sign * limits.leader_turn_rate_max, distance, angle)
+            within = within & (limits.follower_speed_min <= speeds) & (
+                speeds <= limits.follower_speed_max)
+        return within | self.is_leader
+
 
 @dataclass(frozen=True)
 class Formation:
@@ -161,29 +204,12 @@ class Formation:
     def steady_turn_speeds(self, speed, turn_rate):
         """Speed (m/s) each vessel needs to hold its slot in a steady turn of the leader.
 
-        The leader runs at ``speed`` m/s and ``turn_rate`` rad/s (> 0 turns left). With every
-        follower in its slot the formation turns as a rigid body about one centre, each
-        vessel heading along its own circle; each slot is set by the heading of the vessel
-        it follows, which in a turn is not the leader's, so the offsets are chained vessel
-        by vessel. A speed outside the followers' range means that no controller can hold
-        the slot through a long turn at that rate. Returns an array ``(N,)``, leader first.
+        The leader runs at ``speed`` m/s and ``turn_rate`` rad/s (> 0 turns left). A speed
+        outside the followers' range means that no controller can hold the slot through a
+        long turn at that rate. Returns an array ``(N,)``, leader first; see
+        :meth:`Topology.steady_turn_speeds`.
         """
-        if turn_rate == 0.0:
-            return np.full(len(self.vessels), float(speed))
-        radius = speed / turn_rate
-        topology = self.topology()
-        # Leader at the origin heading +x; the centre lies on its left (right) for a left
-        # (right) turn, and every vessel's velocity is turn_rate x (position - centre).
-        position = np.zeros((len(self.vessels), 2))
-        heading = np.zeros(len(self.vessels))
-        for i in range(1, len(self.vessels)):
-            m = topology.followed[i]
-            position[i] = slot_position(position[m, 0], position[m, 1], heading[m],
-                                        topology.side[i], topology.distance[i],
-                                        topology.angle[i])
-            arm = position[i] - (0.0, radius)
-            heading[i] = math.atan2(turn_rate * arm[0], -turn_rate * arm[1])
-        return abs(turn_rate) * np.hypot(position[:, 0], position[:, 1] - radius)
+        return self.topology().steady_turn_speeds(speed, turn_rate)
 
     def slots_beyond_limits(self, limits):
         """Followers whose slot cannot be held through a long turn at the leader's limit.

@@ -103,6 +103,12 @@ class ChainTuningConfig:
             (in bar units) counts linearly instead of squared (Huber's loss), so that one
             follower far off, say in a copy that starts tangled, cannot steer a whole step;
             0 squares every error.
+        infeasible_slot_weight: the weight in the loss of a follower whose slot in its
+            episode fails the steady-turn check
+            (:meth:`usv_formation.formation.Topology.slots_within_limits`: no controller
+            holds it through a long turn at the leader's limit); 1 counts it as any other,
+            0 leaves its errors out (the vessels behind it still count). Random slots on
+            chains of three on one side fail it in nearly every episode.
         separation_m, separation_weight: with ``separation_m`` > 0, the loss adds
             ``separation_weight`` times the mean over samples of
             ``sum over vessel pairs of relu(1 - distance / separation_m)^2``; 0 turns it
@@ -161,6 +167,7 @@ class ChainTuningConfig:
     objective: str = 'bar'
     loss_start: int = 10
     outlier_cap: float = 0.0
+    infeasible_slot_weight: float = 1.0
     separation_m: float = 0.0
     separation_weight: float = 1.0
     iterations: int = 600
@@ -207,6 +214,7 @@ class ChainTuningConfig:
             ('separation_m', self.separation_m >= 0.0, '>= 0'),
             ('separation_weight', self.separation_weight >= 0.0, '>= 0'),
             ('outlier_cap', self.outlier_cap >= 0.0, '>= 0'),
+            ('infeasible_slot_weight', 0.0 <= self.infeasible_slot_weight <= 1.0, 'in [0, 1]'),
             ('state_grad_clip', self.state_grad_clip >= 0.0, '>= 0'),
             ('objective', self.objective in ('samples', 'bar'), "'samples' or 'bar'"),
             ('follower_layout', not self.follower_layout
@@ -374,6 +382,7 @@ class ChainRollout:
     def __init__(self, formation, limits, leader, followers, layout, dtype=torch.float32,
                  state_grad_clip=0.0, predictors=None):
         topology = formation.topology()
+        self.topology = topology
         self.predictors = predictors
         self.followed_plan_horizon = mdp.follower_layout(layout).followed_plan_horizon
         self.plan_records = []
@@ -554,13 +563,29 @@ class ChainRollout:
         scale = (self.state_grad_clip / norm).clamp(max=1.0)
         return gradient * scale.view(-1, *(1,) * (gradient.dim() - 1)).to(gradient.dtype)
 
+    def slots_within_limits(self, distance, angle):
+        """Booleans ``(K, F)``: whether each follower's slot passes the steady-turn check.
+
+        ``distance`` and ``angle`` ``(K, F)`` are the episodes' slots, followers in
+        formation order (:meth:`usv_formation.formation.Topology.slots_within_limits`).
+        """
+        followers = self.topology.follower_index
+        slots = []
+        for values in (distance, angle):
+            full = np.zeros((values.shape[0], len(self.topology.followed)))
+            full[:, followers] = values.detach().numpy()
+            slots.append(full)
+        within = self.topology.slots_within_limits(self.limits, *slots)
+        return torch.as_tensor(within[:, followers])
+
     def errors(self, states, distance, angle):
         """Every follower's ``(distance_error, angle_error)`` at every sample, ``(S+1, K, F)``."""
         return follower_errors(states[..., self.follower_index, :],
                                states[..., self.followed, :], self.side, distance, angle)
 
 
-def chain_loss(distance_error, angle_error, active, config, smooth=1e-3, total=whole_batch):
+def chain_loss(distance_error, angle_error, active, config, smooth=1e-3, total=whole_batch,
+               weight=None):
     """Return the loss of one batch of rollouts under ``config.objective``.
 
     ``'samples'``: the mean over every counted sample (from ``loss_start``) and follower of
@@ -571,6 +596,7 @@ def chain_loss(distance_error, angle_error, active, config, smooth=1e-3, total=w
     beyond ``config.outlier_cap``, if > 0), and averaged. ``|x|`` is ``sqrt(x^2 + smooth)``,
     whose gradient is defined at 0. ``total`` (:meth:`WorkerGroup.total`) turns the counts
     the averages divide by into those of the whole batch, of which this is one worker's part.
+    ``weight`` ``(K, F)``, if given, weighs each follower of each rollout in both averages.
     """
     distance = torch.sqrt((distance_error / config.distance_scale_m) ** 2 + smooth)
     angle = torch.sqrt((angle_error / math.radians(config.angle_scale_deg)) ** 2 + smooth)
@@ -585,8 +611,13 @@ def chain_loss(distance_error, angle_error, active, config, smooth=1e-3, total=w
             squares = torch.where(means < cap, means ** 2, 2.0 * cap * means - cap ** 2)
         else:
             squares = means ** 2
-        return squares.sum() / total(squares.new_tensor(float(squares[0].numel())))
-    return window_mean(distance + angle, counted_samples(active, config.loss_start), total)
+        if weight is None:
+            return squares.sum() / total(squares.new_tensor(float(squares[0].numel())))
+        return (squares * weight).sum() / total(weight.sum()).clamp(min=1e-6)
+    window = counted_samples(active, config.loss_start)
+    if weight is not None:
+        window = window * weight[None]
+    return window_mean(distance + angle, window, total)
 
 
 def counted_samples(active, first):
@@ -1020,7 +1051,11 @@ def batch_loss(rollout, batch, config, total=whole_batch):
     states, active = rollout.run(state, distance, angle, goal, config.max_steps,
                                  config.goal_tolerance)
     distance_error, angle_error = rollout.errors(states, distance, angle)
-    loss = (chain_loss(distance_error, angle_error, active, config, total=total)
+    weight = None
+    if config.infeasible_slot_weight != 1.0:
+        weight = torch.where(rollout.slots_within_limits(distance, angle), 1.0,
+                             config.infeasible_slot_weight).to(distance_error.dtype)
+    loss = (chain_loss(distance_error, angle_error, active, config, total=total, weight=weight)
             + separation_penalty(states, active, config, total))
     return loss, distance_error, angle_error, active
 
