@@ -487,6 +487,14 @@ def test_alternate_formations_are_rolled_out_in_turn(tmp_path, monkeypatch):
     assert followers_rolled == [7, 6, 7, 6]
 
 
+def assert_same_followers(expected, actual):
+    """Assert that the follower actors exported to two directories are equal to the bit."""
+    for role in chain_tuning.FOLLOWER_ROLES:
+        want, got = state_of(expected, role), state_of(actual, role)
+        for key in want:
+            torch.testing.assert_close(got[key], want[key], rtol=0, atol=0)
+
+
 @pytest.mark.parametrize('overrides', [(), ('--set', f'alternate_formations=[{ECHELONS}]')])
 def test_resume_after_ctrl_c_continues_exactly(tmp_path, monkeypatch, overrides):
     assert tune(tmp_path, 'whole', *overrides) == 0
@@ -496,10 +504,7 @@ def test_resume_after_ctrl_c_continues_exactly(tmp_path, monkeypatch, overrides)
     assert torch.load(checkpoint, weights_only=False)['iteration'] == 2
     assert chain_tuning.main(['--resume', str(checkpoint),
                               '--set', f'export_dir={tmp_path / "resumed"}']) == 0
-    for role in chain_tuning.FOLLOWER_ROLES:
-        whole, resumed = state_of(tmp_path / 'whole', role), state_of(tmp_path / 'resumed', role)
-        for key in whole:
-            torch.testing.assert_close(resumed[key], whole[key], rtol=0, atol=0)
+    assert_same_followers(tmp_path / 'whole', tmp_path / 'resumed')
 
 
 def worker_gradient(group, objective):
@@ -573,11 +578,7 @@ def test_a_run_of_two_workers_resumes_exactly_and_stops_its_helper_on_ctrl_c(
     checkpoint = tmp_path / 'checkpoints' / 'split2' / 'latest.pt'
     assert chain_tuning.main(['--resume', str(checkpoint),
                               '--set', f'export_dir={tmp_path / "resumed2"}']) == 0
-    for role in chain_tuning.FOLLOWER_ROLES:
-        whole = state_of(tmp_path / 'whole2', role)
-        resumed = state_of(tmp_path / 'resumed2', role)
-        for key in whole:
-            torch.testing.assert_close(resumed[key], whole[key], rtol=0, atol=0)
+    assert_same_followers(tmp_path / 'whole2', tmp_path / 'resumed2')
     assert rendezvous_directories() <= before
 
 
@@ -661,3 +662,19 @@ def test_infeasible_slots_are_the_steady_turn_checks():
     distance[1, 4:], angle[1, 4:] = 45.0, math.radians(120.0)
     within = rollout.slots_within_limits(distance, angle)
     assert within.tolist() == [[True] * 6, [True] * 4 + [False] * 2]
+
+
+def test_a_checkpoint_of_one_formation_from_before_alternation_resumes_exactly(
+        tmp_path, monkeypatch):
+    assert tune(tmp_path, 'whole') == 0
+    assert tune_interrupted_at_the_third_iteration(tmp_path, monkeypatch, 'split') == 130
+    checkpoint = torch.load(tmp_path / 'checkpoints' / 'split' / 'latest.pt', weights_only=False)
+    # The layout chain_tune wrote until session 28: one env's state, no alternate formations.
+    checkpoint['env_rng'], = checkpoint.pop('env_rngs')
+    del checkpoint['config']['alternate_formations']
+    del checkpoint['config']['infeasible_slot_weight']
+    old = tmp_path / 'old.pt'
+    torch.save(checkpoint, old)
+    assert chain_tuning.main(['--resume', str(old),
+                              '--set', f'export_dir={tmp_path / "resumed"}']) == 0
+    assert_same_followers(tmp_path / 'whole', tmp_path / 'resumed')

@@ -108,7 +108,7 @@ class ChainTuningConfig:
             (:meth:`usv_formation.formation.Topology.slots_within_limits`: no controller
             holds it through a long turn at the leader's limit); 1 counts it as any other,
             0 leaves its errors out (the vessels behind it still count). Random slots on
-            chains of three on one side fail it in nearly every episode.
+            same-side chains of three fail it in nearly every episode that draws them.
         separation_m, separation_weight: with ``separation_m`` > 0, the loss adds
             ``separation_weight`` times the mean over samples of
             ``sum over vessel pairs of relu(1 - distance / separation_m)^2``; 0 turns it
@@ -938,7 +938,9 @@ def tune(config, checkpoint, group):
         optimizer.load_state_dict(checkpoint['optimizer'])
         schedule.load_state_dict(checkpoint['schedule'])
         rng.bit_generator.state = checkpoint['numpy_rng']
-        for env, state in zip(envs, checkpoint['env_rngs'], strict=True):
+        # Checkpoints written before alternate_formations hold one env's state.
+        env_states = checkpoint.get('env_rngs') or [checkpoint['env_rng']]
+        for env, state in zip(envs, env_states, strict=True):
             env.env._rng.bit_generator.state = state
         start, elapsed_before = checkpoint['iteration'], checkpoint['elapsed']
         history = checkpoint['history']
