@@ -138,9 +138,13 @@ class Topology:
         for sign in (1.0, -1.0):
             speeds = self.steady_turn_speeds(limits.formation_speed,
                                              sign * limits.leader_turn_rate_max, distance, angle)
-            within = within & (limits.follower_speed_min <= speeds) & (
-                speeds <= limits.follower_speed_max)
+            within = within & within_speed_range(speeds, limits)
         return within | self.is_leader
+
+
+def within_speed_range(speed, limits):
+    """Whether ``speed`` (m/s, or an array of them) is in the followers' range of ``limits``."""
+    return (limits.follower_speed_min <= speed) & (speed <= limits.follower_speed_max)
 
 
 @dataclass(frozen=True)
@@ -224,7 +228,7 @@ class Formation:
             speeds = self.steady_turn_speeds(limits.formation_speed,
                                              sign * limits.leader_turn_rate_max)
             for vessel, speed in zip(self.vessels[1:], speeds[1:]):
-                if not limits.follower_speed_min <= speed <= limits.follower_speed_max:
+                if not within_speed_range(speed, limits):
                     beyond.append((vessel.id, direction, float(speed)))
         return beyond
 
