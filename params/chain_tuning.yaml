@@ -14,7 +14,8 @@ added_input_scale: 10.0    # input gain of the widened plan inputs (rad/s: 0.07 
 
 # Episodes, drawn by the DDPG trainer's env (the names of TrainConfig's fields)
 formation: params/formations/training_diamond.yaml  # diamond8's chains at the training slots
-alternate_formations: []   # rolled out in turn with it, one per iteration (session 28)
+alternate_formations: [params/formations/training_echelons.yaml]  # rolled out in turn with it,
+                           # one per iteration (session 28: same-side chains of three)
 vessels: params/vessels.yaml
 num_envs: 32               # rollouts per gradient step
 max_steps: 90              # samples per rollout (a copy stops counting where its leader arrives)
@@ -36,7 +37,8 @@ angle_scale_deg: 2.0
 objective: bar             # each follower's second-half mean errors, squared ('samples': every sample)
 loss_start: 10             # first sample counted by 'samples'
 outlier_cap: 0.0           # > 0: a follower's mean error beyond it counts linearly, not squared
-infeasible_slot_weight: 1.0  # weight of a follower whose slot fails the steady-turn check
+infeasible_slot_weight: 0.0  # weight of a follower whose slot fails the steady-turn check
+                           # (session 28: 0, no controller can hold such a slot)
 separation_m: 12.0         # > 0: penalise vessel pairs closer than this, m (0: off)
 separation_weight: 1.0     # ... weight of that penalty
 
