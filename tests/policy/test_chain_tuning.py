@@ -495,7 +495,7 @@ def assert_same_followers(expected, actual):
             torch.testing.assert_close(got[key], want[key], rtol=0, atol=0)
 
 
-@pytest.mark.parametrize('overrides', [(), ('--set', f'alternate_formations=[{ECHELONS}]')])
+@pytest.mark.parametrize('overrides', [(), ('--set', 'alternate_formations=[]')])
 def test_resume_after_ctrl_c_continues_exactly(tmp_path, monkeypatch, overrides):
     assert tune(tmp_path, 'whole', *overrides) == 0
     assert tune_interrupted_at_the_third_iteration(tmp_path, monkeypatch, 'split',
@@ -666,8 +666,10 @@ def test_infeasible_slots_are_the_steady_turn_checks():
 
 def test_a_checkpoint_of_one_formation_from_before_alternation_resumes_exactly(
         tmp_path, monkeypatch):
-    assert tune(tmp_path, 'whole') == 0
-    assert tune_interrupted_at_the_third_iteration(tmp_path, monkeypatch, 'split') == 130
+    # What the recipe ran until session 29: one formation, every follower weighed alike.
+    before = ('--set', 'alternate_formations=[]', '--set', 'infeasible_slot_weight=1.0')
+    assert tune(tmp_path, 'whole', *before) == 0
+    assert tune_interrupted_at_the_third_iteration(tmp_path, monkeypatch, 'split', *before) == 130
     checkpoint = torch.load(tmp_path / 'checkpoints' / 'split' / 'latest.pt', weights_only=False)
     # The layout chain_tune wrote until session 28: one env's state, no alternate formations.
     checkpoint['env_rng'], = checkpoint.pop('env_rngs')
