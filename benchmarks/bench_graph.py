@@ -310,6 +310,7 @@ def main():
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=2) + '\n')
     print(f'wrote {args.out}')
+    monitor.executor.shutdown()
     monitor.node.destroy_node()
     monitor.rclpy.shutdown()
     return 0

@@ -168,7 +168,14 @@ class ManagedProcess:
         try:
             code = self.popen.wait(timeout)
         except subprocess.TimeoutExpired:
-            raise AssertionError(f'process still running after {timeout} s\n'
+            # PYTHONFAULTHANDLER (set by ProcessGroup.start) makes SIGABRT print every
+            # thread's Python stack: where the process hangs goes into the message.
+            self._signal_group(signal.SIGABRT)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                self.popen.wait(10.0)
+            for reader in self._readers:
+                reader.join(10.0)
+            raise AssertionError(f'process still running after {timeout} s (then SIGABRT)\n'
                                  f'{self.describe()}') from None
         for reader in self._readers:
             reader.join(timeout)
@@ -205,6 +212,7 @@ class ProcessGroup:
     def start(self, args, env=None, cwd=None, extra_env=None):
         """Start args (a list) with os.environ (or env) plus extra_env; return the process."""
         full_env = dict(os.environ if env is None else env)
+        full_env.setdefault('PYTHONFAULTHANDLER', '1')
         full_env.update(extra_env or {})
         process = ManagedProcess(args, full_env, cwd or REPO_ROOT)
         self.started.append(process)

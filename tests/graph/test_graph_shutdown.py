@@ -1,6 +1,10 @@
 """Every node exits with code 0 and no traceback on SIGINT and on SIGTERM."""
 
+import json
+import os
 import signal
+import subprocess
+import sys
 
 import pytest
 
@@ -26,3 +30,27 @@ def test_every_node_exits_cleanly(launch, watch, processes, signum):
         # lines without the word Traceback.
         for sign in ('Traceback', 'File "', '[FATAL]'):
             assert sign not in output, process.describe()
+
+
+PINNING = """
+import json, os, threading
+from usv_sim.graph import pin_threads_to_one_cpu
+allowed = sorted(os.sched_getaffinity(0))
+stop = threading.Event()
+threads = [threading.Thread(target=stop.wait) for _ in range(3)]
+for thread in threads:
+    thread.start()
+pin_threads_to_one_cpu()
+pinned = {tid: sorted(os.sched_getaffinity(int(tid))) for tid in os.listdir('/proc/self/task')}
+stop.set()
+print(json.dumps({'allowed': allowed, 'pinned': pinned}))
+"""
+
+
+@pytest.mark.skipif(not hasattr(os, 'sched_setaffinity'), reason='Linux only')
+def test_the_teardown_puts_every_thread_of_the_process_on_one_cpu():
+    # Every thread: Fast DDS's receive threads as well as the one that destroys the node.
+    result = json.loads(subprocess.run([sys.executable, '-c', PINNING], capture_output=True,
+                                       text=True, check=True).stdout)
+    assert len(result['pinned']) >= 4
+    assert all(cpus == [result['allowed'][0]] for cpus in result['pinned'].values())

@@ -363,6 +363,25 @@ def make_executor(kind):
     return SingleThreadedExecutor()
 
 
+def pin_threads_to_one_cpu():
+    """Move every thread of this process onto one of the CPUs it may use (Linux only).
+
+    For the teardown: Fast DDS 2.14 (Jazzy's rmw_fastrtps_cpp) destroys a participant by
+    waiting, in a loop that holds the lock between checks, until no discovery callback
+    runs; a callback that has to take that lock to finish, woken on another busy core,
+    can lose it to the loop for minutes (seen when every process of a graph stops at once).
+    On the loop's CPU, the woken callback preempts the loop as it lets go of the lock.
+    """
+    if not hasattr(os, 'sched_setaffinity'):
+        return
+    cpu = min(os.sched_getaffinity(0))
+    for thread_id in os.listdir('/proc/self/task'):
+        try:
+            os.sched_setaffinity(int(thread_id), {cpu})
+        except OSError:  # the thread has ended since the listing
+            pass
+
+
 def run_node(make_nodes, args=None):
     """Run the node(s) built by ``make_nodes()`` on one executor: the Jazzy shutdown pattern.
 
@@ -379,6 +398,7 @@ def run_node(make_nodes, args=None):
         signal.signal(signum, lambda received, _frame: signals.append(received))
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     nodes = []
+    executor = None
     code = 0
     try:
         made = make_nodes()
@@ -401,6 +421,12 @@ def run_node(make_nodes, args=None):
         print(f'{error}', file=sys.stderr)
         code = 1
     finally:
+        # The executor lets go of the nodes' entities first, while nodes and context live:
+        # destroyed nodes whose entities an EventsExecutor still held were torn down by its
+        # garbage collection after the shutdown, where a QoS event's release could hang.
+        if executor is not None:
+            executor.shutdown()
+        pin_threads_to_one_cpu()
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()

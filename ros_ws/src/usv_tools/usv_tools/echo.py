@@ -20,6 +20,7 @@ from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
 from rclpy.task import Future
 
+from usv_sim.graph import pin_threads_to_one_cpu
 from usv_tools.message_json import get_interface
 from usv_tools.message_json import message_to_json
 from usv_tools.node_parameters import declare_read_only
@@ -148,6 +149,7 @@ def main(args=None):
         pass
     finally:
         if node is not None:
+            pin_threads_to_one_cpu()
             node.destroy_node()
         rclpy.try_shutdown()
     return code

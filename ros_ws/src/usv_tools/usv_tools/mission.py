@@ -201,8 +201,10 @@ class Monitor:
 
     def close(self):
         import rclpy
+        from usv_sim.graph import pin_threads_to_one_cpu
 
         self.executor.remove_node(self.node)
+        pin_threads_to_one_cpu()
         self.node.destroy_node()
         self.executor.shutdown()
         rclpy.try_shutdown(context=self.context)

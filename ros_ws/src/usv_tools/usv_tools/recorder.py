@@ -35,6 +35,7 @@ from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from usv_sim.graph import pin_threads_to_one_cpu
 from usv_tools.bag_types import BagTypestore
 from usv_tools.bag_types import qos_from_rclpy
 from usv_tools.bag_types import TypeNotFound
@@ -209,6 +210,7 @@ def main(args=None):
                 f"closed bag '{node.output}': {sum(counts.values())} messages on "
                 f'{len(counts)} topics')
             executor.remove_node(node)
+            pin_threads_to_one_cpu()
             node.destroy_node()
         executor.shutdown()
         rclpy.try_shutdown()
