@@ -39,6 +39,7 @@ loss_start: 10             # first sample counted by 'samples'
 outlier_cap: 0.0           # > 0: a follower's mean error beyond it counts linearly, not squared
 infeasible_slot_weight: 0.0  # weight of a follower whose slot fails the steady-turn check
                            # (session 28: 0, no controller can hold such a slot)
+infeasible_slot_angle_share: 1.0  # share of that weight its angle error gets (0: distance only)
 separation_m: 12.0         # > 0: penalise vessel pairs closer than this, m (0: off)
 separation_weight: 1.0     # ... weight of that penalty
 

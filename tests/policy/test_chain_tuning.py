@@ -593,6 +593,7 @@ def test_a_run_of_two_workers_resumes_exactly_and_stops_its_helper_on_ctrl_c(
     ('workers=5', 'workers'),
     ('alternate_formations=[/nonexistent/chains.yaml]', '/nonexistent/chains.yaml'),
     ('infeasible_slot_weight=2', 'infeasible_slot_weight'),
+    ('infeasible_slot_angle_share=-0.5', 'infeasible_slot_angle_share'),
 ])
 def test_bad_options_are_refused_by_name(tmp_path, capsys, override, named):
     assert tune(tmp_path, 'bad', '--set', override) == 2
@@ -634,12 +635,17 @@ def test_separation_penalty_counts_close_pairs_only():
     assert float(off) == 0.0
 
 
+def random_errors(objective, seed):
+    """Return a config of ``objective`` and errors ``(6, 3, 2)``: 3 rollouts, 2 followers."""
+    generator = torch.Generator().manual_seed(seed)
+    distance, angle = (torch.rand(6, 3, 2, generator=generator) for _ in range(2))
+    return (chain_tuning.ChainTuningConfig(objective=objective, loss_start=1), distance, angle,
+            torch.ones(6, 3))
+
+
 @pytest.mark.parametrize('objective', ['bar', 'samples'])
 def test_a_follower_of_weight_zero_leaves_the_loss(objective):
-    config = chain_tuning.ChainTuningConfig(objective=objective, loss_start=1)
-    generator = torch.Generator().manual_seed(0)
-    distance, angle = (torch.rand(6, 3, 2, generator=generator) for _ in range(2))
-    active = torch.ones(6, 3)
+    config, distance, angle, active = random_errors(objective, 0)
     loss = chain_tuning.chain_loss(distance, angle, active, config)
     ones = chain_tuning.chain_loss(distance, angle, active, config, weight=torch.ones(3, 2))
     assert float(ones) == pytest.approx(float(loss), rel=1e-6)
@@ -650,6 +656,29 @@ def test_a_follower_of_weight_zero_leaves_the_loss(objective):
                                      active[:, k:k + 1], config) for k, f in kept]
     weighted = chain_tuning.chain_loss(distance, angle, active, config, weight=weight)
     assert float(weighted) == pytest.approx(float(sum(alone)) / len(kept), rel=1e-5)
+
+
+@pytest.mark.parametrize('objective', ['bar', 'samples'])
+def test_a_follower_of_angle_weight_zero_counts_by_its_distance_error_alone(objective):
+    config, distance, angle, active = random_errors(objective, 1)
+    both = torch.ones(3, 2)
+    assert float(chain_tuning.chain_loss(distance, angle, active, config,
+                                         weight=torch.stack([both, both]))) == pytest.approx(
+        float(chain_tuning.chain_loss(distance, angle, active, config, weight=both)), rel=1e-6)
+    angle_weight = both.clone()
+    angle_weight[0, 1] = 0.0
+    weight = torch.stack([both, angle_weight])
+    loss = chain_tuning.chain_loss(distance, angle, active, config, weight=weight)
+    other_angle, other_distance = angle.clone(), distance.clone()
+    other_angle[:, 0, 1] += 0.5
+    other_distance[:, 0, 1] += 0.5
+    assert float(chain_tuning.chain_loss(distance, other_angle, active, config,
+                                         weight=weight)) == pytest.approx(float(loss), rel=1e-6)
+    assert float(chain_tuning.chain_loss(other_distance, angle, active, config,
+                                         weight=weight)) > float(loss)
+    # Its angle error left out, it still counts in full in the divisor: the loss is below
+    # the loss of every error (by that error's share), not the mean of the others.
+    assert float(loss) < float(chain_tuning.chain_loss(distance, angle, active, config))
 
 
 def test_infeasible_slots_are_the_steady_turn_checks():

@@ -109,6 +109,10 @@ class ChainTuningConfig:
             holds it through a long turn at the leader's limit); 1 counts it as any other,
             0 leaves its errors out (the vessels behind it still count). Random slots on
             same-side chains of three fail it in nearly every episode that draws them.
+        infeasible_slot_angle_share: the share of ``infeasible_slot_weight`` that such a
+            follower's angle error gets: 1 weighs its two errors alike; 0 with a weight of 1
+            counts only its distance error, so that it keeps its distance behind the vessel
+            it follows while its angle lags as the turn forces it to.
         separation_m, separation_weight: with ``separation_m`` > 0, the loss adds
             ``separation_weight`` times the mean over samples of
             ``sum over vessel pairs of relu(1 - distance / separation_m)^2``; 0 turns it
@@ -168,6 +172,7 @@ class ChainTuningConfig:
     loss_start: int = 10
     outlier_cap: float = 0.0
     infeasible_slot_weight: float = 1.0
+    infeasible_slot_angle_share: float = 1.0
     separation_m: float = 0.0
     separation_weight: float = 1.0
     iterations: int = 600
@@ -215,6 +220,8 @@ class ChainTuningConfig:
             ('separation_weight', self.separation_weight >= 0.0, '>= 0'),
             ('outlier_cap', self.outlier_cap >= 0.0, '>= 0'),
             ('infeasible_slot_weight', 0.0 <= self.infeasible_slot_weight <= 1.0, 'in [0, 1]'),
+            ('infeasible_slot_angle_share', 0.0 <= self.infeasible_slot_angle_share <= 1.0,
+             'in [0, 1]'),
             ('state_grad_clip', self.state_grad_clip >= 0.0, '>= 0'),
             ('objective', self.objective in ('samples', 'bar'), "'samples' or 'bar'"),
             ('follower_layout', not self.follower_layout
@@ -596,10 +603,14 @@ def chain_loss(distance_error, angle_error, active, config, smooth=1e-3, total=w
     beyond ``config.outlier_cap``, if > 0), and averaged. ``|x|`` is ``sqrt(x^2 + smooth)``,
     whose gradient is defined at 0. ``total`` (:meth:`WorkerGroup.total`) turns the counts
     the averages divide by into those of the whole batch, of which this is one worker's part.
-    ``weight`` ``(K, F)``, if given, weighs each follower of each rollout in both averages.
+    ``weight``, if given, weighs each follower of each rollout: ``(K, F)`` both of its
+    errors alike, ``(2, K, F)`` its distance and its angle error apart; its distance weight
+    is what it counts for in the averages' divisors.
     """
     distance = torch.sqrt((distance_error / config.distance_scale_m) ** 2 + smooth)
     angle = torch.sqrt((angle_error / math.radians(config.angle_scale_deg)) ** 2 + smooth)
+    if weight is not None and weight.dim() == 2:
+        weight = weight.expand(2, *weight.shape)
     if config.objective == 'bar':
         length = active.sum(0).long() - 1
         window = counted_samples(active, (length // 2)[None, :])
@@ -613,11 +624,12 @@ def chain_loss(distance_error, angle_error, active, config, smooth=1e-3, total=w
             squares = means ** 2
         if weight is None:
             return squares.sum() / total(squares.new_tensor(float(squares[0].numel())))
-        return (squares * weight).sum() / total(weight.sum()).clamp(min=1e-6)
+        return (squares * weight).sum() / total(weight[0].sum()).clamp(min=1e-6)
     window = counted_samples(active, config.loss_start)
-    if weight is not None:
-        window = window * weight[None]
-    return window_mean(distance + angle, window, total)
+    if weight is None:
+        return window_mean(distance + angle, window, total)
+    weighted = (distance * weight[0] + angle * weight[1]) * window
+    return weighted.sum() / total((window * weight[0]).sum()).clamp(min=1.0)
 
 
 def counted_samples(active, first):
@@ -1054,9 +1066,12 @@ def batch_loss(rollout, batch, config, total=whole_batch):
                                  config.goal_tolerance)
     distance_error, angle_error = rollout.errors(states, distance, angle)
     weight = None
-    if config.infeasible_slot_weight != 1.0:
-        weight = torch.where(rollout.slots_within_limits(distance, angle), 1.0,
-                             config.infeasible_slot_weight).to(distance_error.dtype)
+    slot_weight = config.infeasible_slot_weight
+    angle_weight = slot_weight * config.infeasible_slot_angle_share
+    if (slot_weight, angle_weight) != (1.0, 1.0):
+        within = rollout.slots_within_limits(distance, angle)
+        weight = torch.stack([torch.where(within, 1.0, slot_weight),
+                              torch.where(within, 1.0, angle_weight)]).to(distance_error.dtype)
     loss = (chain_loss(distance_error, angle_error, active, config, total=total, weight=weight)
             + separation_penalty(states, active, config, total))
     return loss, distance_error, angle_error, active
