@@ -421,9 +421,8 @@ def run_node(make_nodes, args=None):
         print(f'{error}', file=sys.stderr)
         code = 1
     finally:
-        # The executor lets go of the nodes' entities first, while nodes and context live:
-        # destroyed nodes whose entities an EventsExecutor still held were torn down by its
-        # garbage collection after the shutdown, where a QoS event's release could hang.
+        # The executor lets go of the nodes' entities first, while nodes and context live;
+        # else an EventsExecutor holds them until its garbage collection, after the shutdown.
         if executor is not None:
             executor.shutdown()
         pin_threads_to_one_cpu()
