@@ -355,6 +355,35 @@ def test_the_state_gradient_clip_bounds_what_flows_back_through_time():
     assert float(gradient(1e-6).norm()) < 1e-3 * float(unclipped.norm())
 
 
+def test_the_chain_gradient_scale_scales_what_a_follower_passes_to_the_vessel_ahead():
+    config = chain_tuning.ChainTuningConfig(
+        formation='params/formations/training_echelons.yaml', max_steps=20)
+    formation, batch = training_batch(config, 3, 5)
+    topology = formation.topology()
+    columns = list(topology.follower_index)
+    first_rank = [n for n in columns if topology.followed[n] == 0]
+    behind = [columns.index(n) for n in columns if topology.followed[n] in first_rank]
+    batch = [t.double() for t in batch]
+
+    def run(scale):
+        # The first rank's start states, whose only way into the ranks behind is as the
+        # vessels they follow.
+        start = batch[0].clone().requires_grad_(True)
+        rollout = shipped_rollout(formation, torch.float64)
+        rollout.chain_gradient_scale = scale
+        states, _ = rollout.run(start, *batch[1:], config.max_steps, config.goal_tolerance)
+        distance_error, angle_error = rollout.errors(states, batch[1], batch[2])
+        (distance_error[:, :, behind].sum() + angle_error[:, :, behind].sum()).backward()
+        return states.detach(), start.grad[:, first_rank]
+
+    states, whole = run(1.0)
+    assert float(whole.abs().max()) > 1e-3
+    for scale in (0.5, 0.0):
+        scaled_states, scaled = run(scale)
+        assert torch.equal(scaled_states, states)
+        torch.testing.assert_close(scaled, scale * whole, rtol=1e-9, atol=1e-12)
+
+
 def test_gradient_steps_lower_the_loss_of_a_batch():
     config = chain_tuning.ChainTuningConfig(max_steps=30, loss_start=5)
     formation, batch = training_batch(config, 8, 4)
@@ -594,6 +623,7 @@ def test_a_run_of_two_workers_resumes_exactly_and_stops_its_helper_on_ctrl_c(
     ('alternate_formations=[/nonexistent/chains.yaml]', '/nonexistent/chains.yaml'),
     ('infeasible_slot_weight=2', 'infeasible_slot_weight'),
     ('infeasible_slot_angle_share=-0.5', 'infeasible_slot_angle_share'),
+    ('chain_gradient_scale=1.5', 'chain_gradient_scale'),
 ])
 def test_bad_options_are_refused_by_name(tmp_path, capsys, override, named):
     assert tune(tmp_path, 'bad', '--set', override) == 2

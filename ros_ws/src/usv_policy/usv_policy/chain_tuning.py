@@ -125,6 +125,13 @@ class ChainTuningConfig:
             through time (:class:`ChainRollout`); 0: off. In a quarter of the rollouts the
             closed loop amplifies it to 1e9-1e11 (the median is 0.1), so ``grad_clip``
             alone leaves a step pointing where one rollout's instability points.
+        chain_gradient_scale: the factor on the gradient that flows from a follower's
+            observation and errors into the vessel it follows (:func:`scale_gradient`;
+            the rollout's values are the same for every factor). 1: the whole chain's
+            gradient, with which the ranks ahead learn to give up some of their own score for
+            the ranks behind them, though a deployed follower cannot tell whether any vessel
+            follows it; 0: each follower serves its own score on the path the vessel ahead
+            takes, as the bound rank by rank does (``benchmarks/open_loop_bound.py``).
 
     Selection:
         validation_envs, validation_seed, validate_every: a fixed batch of
@@ -179,6 +186,7 @@ class ChainTuningConfig:
     lr: float = 3.0e-5
     grad_clip: float = 1.0
     state_grad_clip: float = 0.0
+    chain_gradient_scale: float = 1.0
     plan_lr: float = 1.0e-3
     plan_hidden: int = 128
     validation_envs: int = 0
@@ -223,6 +231,7 @@ class ChainTuningConfig:
             ('infeasible_slot_angle_share', 0.0 <= self.infeasible_slot_angle_share <= 1.0,
              'in [0, 1]'),
             ('state_grad_clip', self.state_grad_clip >= 0.0, '>= 0'),
+            ('chain_gradient_scale', 0.0 <= self.chain_gradient_scale <= 1.0, 'in [0, 1]'),
             ('objective', self.objective in ('samples', 'bar'), "'samples' or 'bar'"),
             ('follower_layout', not self.follower_layout
              or self.follower_layout in mdp.FOLLOWER_LAYOUTS,
@@ -254,6 +263,13 @@ def step(state, accel, turn_rate, bounds, sample_time):
     return torch.stack([state[..., kinematics.X] + speed * sample_time * torch.cos(heading),
                         state[..., kinematics.Y] + speed * sample_time * torch.sin(heading),
                         speed, heading], dim=-1)
+
+
+def scale_gradient(value, scale):
+    """Return ``value`` itself, whose gradient is ``scale`` times its own on the way back."""
+    if scale == 1.0:
+        return value
+    return value.detach() + scale * (value - value.detach())
 
 
 def follower_errors(state_n, state_m, side, distance_req, angle_req):
@@ -380,6 +396,8 @@ class ChainRollout:
         dtype: torch dtype of the rollout.
         state_grad_clip: > 0: the norm each rollout's state gradient is clipped to at every
             sample on the backward pass (``ChainTuningConfig.state_grad_clip``).
+        chain_gradient_scale: the factor on the gradient from each follower's observation and
+            errors into the vessel it follows (``ChainTuningConfig.chain_gradient_scale``).
         predictors: for a layout that observes the followed vessel's plan,
             ``{'left': f, 'right': f}``: each follower's prediction of its own next turn
             commands from its observation (:class:`usv_policy.actor.PlanPredictor`, or a
@@ -387,8 +405,9 @@ class ChainRollout:
     """
 
     def __init__(self, formation, limits, leader, followers, layout, dtype=torch.float32,
-                 state_grad_clip=0.0, predictors=None):
+                 state_grad_clip=0.0, predictors=None, chain_gradient_scale=1.0):
         topology = formation.topology()
+        self.chain_gradient_scale = chain_gradient_scale
         self.topology = topology
         self.predictors = predictors
         self.followed_plan_horizon = mdp.follower_layout(layout).followed_plan_horizon
@@ -426,10 +445,10 @@ class ChainRollout:
         each follower's prediction of its own next commands is left in ``self.prediction``.
         """
         own = state[:, self.follower_index]
-        followed = state[:, self.followed]
+        followed = self.followed_states(state)
         observation = follower_observation(
             own, followed, self.side, distance, angle, self.limits.formation_speed,
-            self.layout, previous[:, self.followed], self.limits.sample_time,
+            self.layout, self.followed_states(previous), self.limits.sample_time,
             None if leader_plan is None else leader_plan[:, None], followed_own_plan)
         observation = observation.float()
         action = self.per_side(self.followers, observation)
@@ -438,6 +457,13 @@ class ChainRollout:
             self.prediction = self.per_side(self.predictors, observation.detach())
         action = action.to(self.dtype)
         return self.with_leader(state, goal, action[..., 0], action[..., 1], leader_plan)
+
+    def followed_states(self, states):
+        """Each follower's followed vessel in ``states`` ``(..., N, 4)``, ``(..., F, 4)``.
+
+        Its gradient is scaled by ``chain_gradient_scale`` on the way back.
+        """
+        return scale_gradient(states[..., self.followed, :], self.chain_gradient_scale)
 
     def per_side(self, modules, observation):
         """Run each side's module (``{'left': m, 'right': m}``) on its followers' ``(K, F, D)``.
@@ -588,7 +614,7 @@ class ChainRollout:
     def errors(self, states, distance, angle):
         """Every follower's ``(distance_error, angle_error)`` at every sample, ``(S+1, K, F)``."""
         return follower_errors(states[..., self.follower_index, :],
-                               states[..., self.followed, :], self.side, distance, angle)
+                               self.followed_states(states), self.side, distance, angle)
 
 
 def chain_loss(distance_error, angle_error, active, config, smooth=1e-3, total=whole_batch,
@@ -912,7 +938,8 @@ def tune(config, checkpoint, group):
     envs = [TrainingFormation(episode_options(config, 'paper'), formation, limits, rng)
             for formation in formations]
     rollouts = [ChainRollout(formation, limits, leader, followers, layout,
-                             state_grad_clip=config.state_grad_clip, predictors=predictors)
+                             state_grad_clip=config.state_grad_clip, predictors=predictors,
+                             chain_gradient_scale=config.chain_gradient_scale)
                 for formation in formations]
     # (rollout, episodes) per formation; the validation loss is their mean.
     validation = None
