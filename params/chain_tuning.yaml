@@ -51,6 +51,8 @@ lr: 3.0e-4                 # Adam, cosine decay to 0; session 21: 1e-4 gave 60/5
                            # on both, lower mean errors seed for seed (models/TRAINING.md)
 grad_clip: 1.0
 state_grad_clip: 1.0       # clip each rollout's state gradient to this norm at every sample (0: off)
+chain_gradient_scale: 1.0  # factor on the gradient into the vessel a follower follows (0: each
+                           # follower for its own score on the path ahead; 1: the whole chain's)
 plan_lr: 1.0e-3            # Adam's rate for the followers' plan predictors (their own loss)
 plan_hidden: 128           # units in each of a plan predictor's two hidden layers
 
