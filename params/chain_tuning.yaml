@@ -53,6 +53,8 @@ grad_clip: 1.0
 state_grad_clip: 1.0       # clip each rollout's state gradient to this norm at every sample (0: off)
 chain_gradient_scale: 1.0  # factor on the gradient into the vessel a follower follows (0: each
                            # follower for its own score on the path ahead; 1: the whole chain's)
+                           # session 33: 0 and 0.5 put 16-26 and 4-8 fewer followers inside
+                           # on the sets, on two seeds (models/TRAINING.md)
 plan_lr: 1.0e-3            # Adam's rate for the followers' plan predictors (their own loss)
 plan_hidden: 128           # units in each of a plan predictor's two hidden layers
 
