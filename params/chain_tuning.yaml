@@ -62,6 +62,8 @@ plan_hidden: 128           # units in each of a plan predictor's two hidden laye
 validation_envs: 0         # episodes of that batch; 0: off, the last iteration is exported
 validation_seed: 0         # draws the batch; the same for every run seed
 validate_every: 50         # iterations between scores (and one before the first step)
+weight_average_start: 0    # > 0: export the mean of the followers' weights after every ...
+weight_average_every: 25   # ... this many iterations from that iteration on (0: off, the last)
 
 # Bookkeeping
 run_name: ''               # default chain-seed<seed>-<date>

@@ -524,7 +524,10 @@ def assert_same_followers(expected, actual):
             torch.testing.assert_close(got[key], want[key], rtol=0, atol=0)
 
 
-@pytest.mark.parametrize('overrides', [(), ('--set', 'alternate_formations=[]')])
+@pytest.mark.parametrize('overrides', [
+    (), ('--set', 'alternate_formations=[]'),
+    # Stopped at iteration 2, the mean of two iterates goes on with two more.
+    ('--set', 'weight_average_start=1', '--set', 'weight_average_every=1')])
 def test_resume_after_ctrl_c_continues_exactly(tmp_path, monkeypatch, overrides):
     assert tune(tmp_path, 'whole', *overrides) == 0
     assert tune_interrupted_at_the_third_iteration(tmp_path, monkeypatch, 'split',
@@ -534,6 +537,47 @@ def test_resume_after_ctrl_c_continues_exactly(tmp_path, monkeypatch, overrides)
     assert chain_tuning.main(['--resume', str(checkpoint),
                               '--set', f'export_dir={tmp_path / "resumed"}']) == 0
     assert_same_followers(tmp_path / 'whole', tmp_path / 'resumed')
+
+
+def test_weight_averaging_exports_the_mean_of_the_iterates_from_its_start(
+        tmp_path, monkeypatch):
+    # Every checkpoint holds its iteration's followers and plan predictors: record them.
+    save = torch.save
+    iterates = {}
+
+    def recording_save(state, path, *args, **kwargs):
+        if isinstance(state, dict) and 'iteration' in state:
+            iterates[state['iteration']] = {
+                role: {'actor': {k: v.clone() for k, v in state[role].items()},
+                       'predictor': {k: v.clone() for k, v in
+                                     (state.get('predictors') or {}).get(role, {}).items()}}
+                for role in chain_tuning.FOLLOWER_ROLES}
+        return save(state, path, *args, **kwargs)
+
+    monkeypatch.setattr(torch, 'save', recording_save)
+    assert tune(tmp_path, 'mean', '--set', 'checkpoint_every=1',
+                '--set', 'weight_average_start=2', '--set', 'weight_average_every=1') == 0
+    monkeypatch.setattr(torch, 'save', save)
+    assert sorted(iterates) == [1, 2, 3, 4]
+    layout = chain_tuning.model_follower_layout(MODELS)
+    for role in chain_tuning.FOLLOWER_ROLES:
+        actor, predictor = split_state_dict(
+            load_actor(str(tmp_path / 'mean'), role, layout, LIMITS).module.state_dict())
+        for part, exported in (('actor', actor), ('predictor', predictor)):
+            assert exported.keys() == iterates[4][role][part].keys()
+            for key, value in exported.items():
+                mean = sum(iterates[i][role][part][key].double() for i in (2, 3, 4)) / 3
+                torch.testing.assert_close(value.double(), mean, rtol=0, atol=1e-6)
+        assert not torch.equal(actor['net.4.weight'], iterates[4][role]['actor']['net.4.weight'])
+        record = json.loads((tmp_path / 'mean' / f'{role}.json').read_text())['chain_tuning']
+        assert record['weight_average'] == {'start': 2, 'every': 1, 'iterates': 3}
+
+
+def test_weight_averaging_of_the_last_iterate_alone_exports_it(tmp_path):
+    assert tune(tmp_path, 'last') == 0
+    assert tune(tmp_path, 'alone', '--set', 'weight_average_start=4',
+                '--set', 'weight_average_every=2') == 0
+    assert_same_followers(tmp_path / 'last', tmp_path / 'alone')
 
 
 def worker_gradient(group, objective):
@@ -624,10 +668,21 @@ def test_a_run_of_two_workers_resumes_exactly_and_stops_its_helper_on_ctrl_c(
     ('infeasible_slot_weight=2', 'infeasible_slot_weight'),
     ('infeasible_slot_angle_share=-0.5', 'infeasible_slot_angle_share'),
     ('chain_gradient_scale=1.5', 'chain_gradient_scale'),
+    ('weight_average_start=5', 'weight_average_start'),
+    ('weight_average_every=0', 'weight_average_every'),
+    # With the default of every 25th iteration no iterate of a 4-iteration run is averaged.
+    ('weight_average_start=3', 'weight_average_every'),
 ])
 def test_bad_options_are_refused_by_name(tmp_path, capsys, override, named):
     assert tune(tmp_path, 'bad', '--set', override) == 2
     assert named in capsys.readouterr().err
+    assert not (tmp_path / 'bad').exists()
+
+
+def test_weight_averaging_and_validation_selection_are_refused_together(tmp_path, capsys):
+    assert tune(tmp_path, 'bad', '--set', 'weight_average_start=2',
+                '--set', 'weight_average_every=1', '--set', 'validation_envs=8') == 2
+    assert 'weight_average_start' in capsys.readouterr().err
     assert not (tmp_path / 'bad').exists()
 
 

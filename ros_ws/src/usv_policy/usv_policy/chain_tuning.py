@@ -143,6 +143,13 @@ class ChainTuningConfig:
             runs that differ in the order of floating-point operations only end far apart.
             The batch is of the training formation, and in session 12 its best iteration
             did not predict the bar's formations (``models/TRAINING.md``).
+        weight_average_start, weight_average_every: with ``weight_average_start`` > 0, the
+            exported followers (and their plan predictors) are the mean of their weights
+            after every ``weight_average_every``-th iteration from that one on
+            (:class:`WeightAverage`), instead of the last iteration's; 0: off. A mean of
+            iterates along the end of a noisy descent lies nearer the middle of the basin
+            it wanders in than any one of them (Izmailov et al. 2018, "Averaging weights
+            leads to wider optima and better generalization").
 
     Bookkeeping: ``seed`` (python, numpy and torch; the episodes), ``run_name``,
     ``checkpoint_dir`` and ``checkpoint_every`` (iterations), ``log_every_s`` (progress
@@ -192,6 +199,8 @@ class ChainTuningConfig:
     validation_envs: int = 0
     validation_seed: int = 0
     validate_every: int = 50
+    weight_average_start: int = 0
+    weight_average_every: int = 25
     run_name: str = ''
     checkpoint_dir: str = 'checkpoints'
     checkpoint_every: int = 100
@@ -241,6 +250,15 @@ class ChainTuningConfig:
             ('plan_hidden', self.plan_hidden >= 1, '>= 1'),
             ('validation_envs', self.validation_envs >= 0, '>= 0'),
             ('validate_every', self.validate_every >= 1, '>= 1'),
+            ('weight_average_start', 0 <= self.weight_average_start <= self.iterations,
+             'in [0, iterations]'),
+            ('weight_average_every', self.weight_average_every >= 1, '>= 1'),
+            ('weight_average_every', not self.weight_average_start
+             or self.iterations - self.iterations % max(self.weight_average_every, 1)
+             >= self.weight_average_start,
+             'a divisor of an iteration in [weight_average_start, iterations]'),
+            ('weight_average_start', not (self.weight_average_start and self.validation_envs),
+             '0 with validation_envs > 0 (each chooses the exported followers)'),
         )
         for name, ok, wanted in checks:
             if not ok:
@@ -377,6 +395,49 @@ def trainable_predictor(actor, obs_scale, horizon, bound, hidden=128):
         module = PlanPredictor(obs_scale, horizon, bound, hidden)
     module.train()
     return module
+
+
+class WeightAverage:
+    """The running mean of a set of modules' floating-point tensors, taken when told.
+
+    ``modules`` maps names to modules; :meth:`add` adds their current tensors to the sums
+    (in float64, so that the order of many small additions does not matter),
+    :meth:`load_into` loads the mean into them. :meth:`state_dict` and
+    :meth:`load_state_dict` carry it through a checkpoint.
+    """
+
+    def __init__(self, modules):
+        self.modules = modules
+        self.count = 0
+        self.sums = None
+
+    def add(self):
+        """Add the modules' current tensors to the sums."""
+        states = {name: module.state_dict() for name, module in self.modules.items()}
+        if self.sums is None:
+            self.sums = {name: {key: torch.zeros_like(value, dtype=torch.float64)
+                                for key, value in state.items() if value.is_floating_point()}
+                         for name, state in states.items()}
+        for name, sums in self.sums.items():
+            for key, total in sums.items():
+                total += states[name][key]
+        self.count += 1
+
+    def load_into(self):
+        """Load the mean of the added tensors into the modules (their other tensors stay)."""
+        for name, module in self.modules.items():
+            state = module.state_dict()
+            state.update({key: (total / self.count).to(state[key].dtype)
+                          for key, total in self.sums[name].items()})
+            module.load_state_dict(state)
+
+    def state_dict(self):
+        """Return the count and the sums, for a checkpoint."""
+        return {'count': self.count, 'sums': self.sums}
+
+    def load_state_dict(self, state):
+        """Go on from :meth:`state_dict`'s ``state``."""
+        self.count, self.sums = state['count'], state['sums']
 
 
 def whole_batch(count):
@@ -952,6 +1013,8 @@ def tune(config, checkpoint, group):
             for formation, rollout in zip(formations, rollouts)]
     # (iteration, validation loss) rows, and the lowest one's followers.
     validations, best = [], {'iteration': None, 'loss': math.inf, 'followers': None}
+    average = WeightAverage({**{role: followers[role] for role in FOLLOWER_ROLES},
+                             **{f'{role}_plan': predictors[role] for role in predictors}})
 
     def validate(iteration):
         with torch.no_grad():
@@ -985,6 +1048,8 @@ def tune(config, checkpoint, group):
         history = checkpoint['history']
         validations[:] = checkpoint['validations']
         best.update(checkpoint['best'])
+        if 'weight_average' in checkpoint:
+            average.load_state_dict(checkpoint['weight_average'])
         if lead:
             print(f'resumed {config.run_name} at iteration {start}', flush=True)
     run_dir = os.path.join(config.checkpoint_dir, config.run_name)
@@ -1001,6 +1066,7 @@ def tune(config, checkpoint, group):
                  'numpy_rng': rng.bit_generator.state,
                  'env_rngs': [env.env._rng.bit_generator.state for env in envs],
                  'validations': validations, 'best': best,
+                 'weight_average': average.state_dict(),
                  **{role: followers[role].state_dict() for role in FOLLOWER_ROLES}}
         if horizon:
             state['predictors'] = {role: predictors[role].state_dict()
@@ -1043,6 +1109,9 @@ def tune(config, checkpoint, group):
         done = iteration + 1
         if not lead:
             continue
+        if (config.weight_average_start and done >= config.weight_average_start
+                and done % config.weight_average_every == 0):
+            average.add()
         if validation is not None and (done % config.validate_every == 0
                                        or done == config.iterations):
             validate(done)
@@ -1076,6 +1145,11 @@ def tune(config, checkpoint, group):
             predictor.load_state_dict(best['predictors'][role])
         record['validation'] = {'exported_iteration': best['iteration'],
                                 'exported_loss': best['loss'], 'scores': validations}
+    if average.count:
+        average.load_into()
+        record['weight_average'] = {'start': config.weight_average_start,
+                                    'every': config.weight_average_every,
+                                    'iterates': average.count}
     export(followers, config.init_from, config.export_dir, record, layout, predictors)
     print(f'done in {elapsed:.0f} s; exported {config.export_dir}'
           + (f' (iteration {best["iteration"]}, validation loss {best["loss"]:.3f})'
