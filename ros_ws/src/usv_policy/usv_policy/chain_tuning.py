@@ -146,10 +146,11 @@ class ChainTuningConfig:
         weight_average_start, weight_average_every: with ``weight_average_start`` > 0, the
             exported followers (and their plan predictors) are the mean of their weights
             after every ``weight_average_every``-th iteration from that one on
-            (:class:`WeightAverage`), instead of the last iteration's; 0: off. A mean of
-            iterates along the end of a noisy descent lies nearer the middle of the basin
-            it wanders in than any one of them (Izmailov et al. 2018, "Averaging weights
-            leads to wider optima and better generalization").
+            (:class:`WeightAverage`), instead of the last iteration's; 0: off. It is the
+            remedy of stochastic weight averaging for a descent that still wanders at its
+            end (Izmailov et al. 2018, "Averaging weights leads to wider optima and better
+            generalization"); here the mean of the last 19 iterates moved 0-2 followers on
+            three seeds (``models/TRAINING.md``, session 35).
 
     Bookkeeping: ``seed`` (python, numpy and torch; the episodes), ``run_name``,
     ``checkpoint_dir`` and ``checkpoint_every`` (iterations), ``log_every_s`` (progress
