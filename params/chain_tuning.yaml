@@ -63,7 +63,7 @@ validation_envs: 0         # episodes of that batch; 0: off, the last iteration 
 validation_seed: 0         # draws the batch; the same for every run seed
 validate_every: 50         # iterations between scores (and one before the first step)
 weight_average_start: 0    # > 0: export the mean of the followers' weights after every ...
-weight_average_every: 25   # ... this many iterations from that iteration on; 0: the last's
+weight_average_every: 25   # ... this many iterations from it on (start 0: the last one's)
                            # (session 35: 0-2 more followers inside on three seeds; off)
 
 # Bookkeeping
