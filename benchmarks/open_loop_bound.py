@@ -17,11 +17,14 @@ is reported beside the errors.
 With ``--rank-by-rank`` the followers are optimised one rank at a time, each rank for its
 own score with the ranks ahead fixed (:func:`bound`): a follower that the joint bound puts
 inside and this one leaves outside needs the vessels ahead to give up some of their own
-score for it. Usage::
+score for it. With ``--window-start N`` every follower's mean errors are taken from sample
+``N`` to the end of the run instead of over its second half (still squared as the bar's): an
+objective that does not know where the bar's half starts, as no controller that cannot see
+the run's end does, scored by the bar all the same. Usage::
 
     python benchmarks/open_loop_bound.py --formation params/formations/diamond8.yaml
         --goal 480,300 [--goal X,Y ...] [--models models] [--iterations 3000]
-        [--rank-by-rank] [--json output/open_loop_bound.json]
+        [--rank-by-rank] [--window-start N] [--json output/open_loop_bound.json]
 
 (one command line).
 """
@@ -134,7 +137,8 @@ def actors_run(formation, goal, limits, models):
     return rollout, (start, distance, angle, target, samples - 1), states[:samples]
 
 
-def bound(formation, goal, limits, models, iterations, lr, rank_by_rank=False):
+def bound(formation, goal, limits, models, iterations, lr, rank_by_rank=False,
+          window_start=None):
     """Optimise one run's follower actions; return the actors' and the bound's scores.
 
     ``models`` is :func:`load_models`' triple. With ``rank_by_rank`` the followers of rank
@@ -142,6 +146,7 @@ def bound(formation, goal, limits, models, iterations, lr, rank_by_rank=False):
     1's actions fixed, and so on: no vessel gives anything up for the ranks behind it, as a
     controller that serves its own score and knows nothing of the vessels behind it would
     not (each follower's policy node sees only itself and the vessel it follows).
+    ``window_start``: see :func:`group_loss`; the scores returned are the bar's either way.
     """
     rollout, run_args, states = actors_run(formation, goal, limits, models)
     config = chain_tuning.ChainTuningConfig(objective='bar')
@@ -150,11 +155,11 @@ def bound(formation, goal, limits, models, iterations, lr, rank_by_rank=False):
     groups = ([ranks == rank for rank in range(1, int(ranks.max()) + 1)] if rank_by_rank
               else [every])
     with torch.no_grad():
-        actors_loss = group_loss(rollout, run_args, config, every)
+        actors_loss = group_loss(rollout, run_args, config, every, window_start)
     for group in groups:
-        descend(rollout, run_args, config, group, iterations, lr)
+        descend(rollout, run_args, config, group, iterations, lr, window_start)
     with torch.no_grad():
-        open_loop_loss = group_loss(rollout, run_args, config, every)
+        open_loop_loss = group_loss(rollout, run_args, config, every, window_start)
         final, _ = rollout.run(*run_args, GOAL_TOLERANCE)
     actors_errors, actors_separation = scored(formation, states[:, 0].numpy(), goal, limits)
     bound_errors, bound_separation = scored(formation, final[:, 0].numpy(), goal, limits)
@@ -187,27 +192,31 @@ def clip_to_bounds(rollout):
                                               -turn_rate_max))
 
 
-def group_loss(rollout, run_args, config, group):
-    """Return the bar's score of the followers in ``group`` (a mask) on the rollout's actions."""
+def group_loss(rollout, run_args, config, group, window_start=None):
+    """Return the bar's score of the followers in ``group`` (a mask) on the rollout's actions.
+
+    With ``window_start`` (a sample) each follower's mean errors are taken from it on, not
+    over the run's second half.
+    """
     states, active = rollout.run(*run_args, GOAL_TOLERANCE)
     distance_error, angle_error = rollout.errors(states, run_args[1], run_args[2])
     return chain_tuning.chain_loss(distance_error[..., group], angle_error[..., group],
-                                   active, config)
+                                   active, config, window_start=window_start)
 
 
-def descend(rollout, run_args, config, group, iterations, lr):
+def descend(rollout, run_args, config, group, iterations, lr, window_start=None):
     """Adam on the actions of the followers in ``group`` (a mask) for their score alone.
 
     The other followers' actions stay as they are. The best point visited is left in the
     rollout's actions: Adam's first steps can raise the loss, so the result is never worse
-    than the start.
+    than the start. ``window_start``: see :func:`group_loss`.
     """
     accel, turn_rate = rollout.accel, rollout.turn_rate
     optimizer = torch.optim.Adam([accel, turn_rate], lr=lr)
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, iterations)
     best = (float('inf'), None)
     for _ in range(iterations):
-        loss = group_loss(rollout, run_args, config, group)
+        loss = group_loss(rollout, run_args, config, group, window_start)
         if float(loss.detach()) < best[0]:
             best = (float(loss.detach()), (accel.detach().clone(), turn_rate.detach().clone()))
         optimizer.zero_grad()
@@ -237,9 +246,14 @@ def main(argv=None):
     parser.add_argument('--json', default=os.path.join('output', 'open_loop_bound.json'))
     parser.add_argument('--rank-by-rank', action='store_true',
                         help='optimise rank 1 for its own score, then rank 2 behind it, ...')
+    parser.add_argument('--window-start', type=int, default=None, metavar='N',
+                        help="optimise each follower's mean errors from sample N on instead "
+                        "of over the run's second half (the scores stay the bar's)")
     args = parser.parse_args(argv)
     if args.iterations < 1 or not args.lr > 0.0:
         parser.error('--iterations must be >= 1 and --lr > 0')
+    if args.window_start is not None and args.window_start < 0:
+        parser.error('--window-start must be >= 0')
     torch.manual_seed(0)
     torch.set_num_threads(1)
     try:
@@ -255,7 +269,7 @@ def main(argv=None):
     for formation in formations:
         for goal in args.goal:
             result = bound(formation, goal, limits, models, args.iterations, args.lr,
-                           args.rank_by_rank)
+                           args.rank_by_rank, args.window_start)
             runs.append({'formation': formation.name, 'goal': list(goal), **result})
             for vid, actor in result['actors'].items():
                 best = result['open_loop'][vid]
@@ -272,7 +286,7 @@ def main(argv=None):
           f'{counts["open_loop"]}/{total}')
     report = {'runs': runs, 'inside': counts, 'followers': total, 'models': args.models,
               'iterations': args.iterations, 'lr': args.lr,
-              'rank_by_rank': args.rank_by_rank,
+              'rank_by_rank': args.rank_by_rank, 'window_start': args.window_start,
               'wall_time_s': round(time.time() - started, 1),
               'machine': {'platform': platform.platform(), 'cpus': os.cpu_count(),
                           'torch': torch.__version__}}

@@ -707,6 +707,23 @@ def test_the_outlier_cap_makes_errors_beyond_it_count_linearly():
         pytest.approx((2 * 2.0 * 3.0 - 4.0 + 1.0) / 2))
 
 
+def test_a_window_start_replaces_the_half_of_each_run():
+    # Two copies: one counting all 9 samples (its half starts at sample 4), one 5 (at 2).
+    active = torch.ones(9, 2)
+    active[5:, 1] = 0.0
+    distance = torch.arange(9.0)[:, None, None].expand(9, 2, 1)
+    angle = torch.zeros(9, 2, 1)
+    config = chain_tuning.ChainTuningConfig(objective='bar')
+    halves = torch.tensor([[4, 2]])
+    assert float(chain_tuning.chain_loss(distance, angle, active, config, 0.0,
+                                         window_start=halves)) == pytest.approx(
+        float(chain_tuning.chain_loss(distance, angle, active, config, 0.0)))
+    # From sample 1: means of 1..8 and of 1..4.
+    assert float(chain_tuning.chain_loss(distance, angle, active, config, 0.0,
+                                         window_start=1)) == pytest.approx(
+        (4.5 ** 2 + 2.5 ** 2) / 2)
+
+
 def test_separation_penalty_counts_close_pairs_only():
     config = chain_tuning.ChainTuningConfig(separation_m=10.0, separation_weight=2.0)
     states = torch.zeros(2, 1, 3, 4)

@@ -81,3 +81,22 @@ def test_rank_by_rank_moves_one_rank_and_leaves_the_ranks_ahead_as_they_are():
     with torch.no_grad():
         assert open_loop_bound.group_loss(rollout, run_args, config, behind) < before
         assert open_loop_bound.group_loss(rollout, run_args, config, ~behind) == ahead_before
+
+
+def test_a_window_start_optimises_the_errors_from_that_sample_on():
+    limits = kinematics.VesselLimits.from_yaml(os.path.join(ROOT, 'params', 'vessels.yaml'))
+    formation = load_formation(os.path.join(ROOT, 'params', 'formations', 'case2.yaml'))
+    models = open_loop_bound.load_models(os.path.join(ROOT, 'models'), limits)
+    rollout, run_args, _ = open_loop_bound.actors_run(formation, (480.0, 300.0), limits, models)
+    config = chain_tuning.ChainTuningConfig(objective='bar')
+    every = torch.ones(4, dtype=torch.bool)
+    with torch.no_grad():
+        before = open_loop_bound.group_loss(rollout, run_args, config, every, 10)
+        half_before = open_loop_bound.group_loss(rollout, run_args, config, every)
+    assert float(before) != pytest.approx(float(half_before), rel=1e-3)
+    open_loop_bound.descend(rollout, run_args, config, every, 100, 3e-3, 10)
+    with torch.no_grad():
+        assert open_loop_bound.group_loss(rollout, run_args, config, every, 10) < before
+    with pytest.raises(SystemExit):
+        open_loop_bound.main(['--formation', 'case1.yaml', '--goal', '1,2',
+                              '--window-start', '-1'])

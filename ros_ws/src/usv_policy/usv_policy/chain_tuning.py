@@ -680,7 +680,7 @@ class ChainRollout:
 
 
 def chain_loss(distance_error, angle_error, active, config, smooth=1e-3, total=whole_batch,
-               weight=None):
+               weight=None, window_start=None):
     """Return the loss of one batch of rollouts under ``config.objective``.
 
     ``'samples'``: the mean over every counted sample (from ``loss_start``) and follower of
@@ -693,15 +693,17 @@ def chain_loss(distance_error, angle_error, active, config, smooth=1e-3, total=w
     the averages divide by into those of the whole batch, of which this is one worker's part.
     ``weight``, if given, weighs each follower of each rollout: ``(K, F)`` both of its
     errors alike, ``(2, K, F)`` its distance and its angle error apart; its distance weight
-    is what it counts for in the averages' divisors.
+    is what it counts for in the averages' divisors. ``window_start`` (``'bar'`` only), if
+    given, is the first sample of every follower's window in place of its run's half.
     """
     distance = torch.sqrt((distance_error / config.distance_scale_m) ** 2 + smooth)
     angle = torch.sqrt((angle_error / math.radians(config.angle_scale_deg)) ** 2 + smooth)
     if weight is not None and weight.dim() == 2:
         weight = weight.expand(2, *weight.shape)
     if config.objective == 'bar':
-        length = active.sum(0).long() - 1
-        window = counted_samples(active, (length // 2)[None, :])
+        if window_start is None:
+            window_start = ((active.sum(0).long() - 1) // 2)[None, :]
+        window = counted_samples(active, window_start)
         count = window.sum(0).clamp(min=1.0)
         means = torch.stack([(distance * window).sum(0) / count,
                              (angle * window).sum(0) / count])
