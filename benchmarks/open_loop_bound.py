@@ -19,8 +19,8 @@ own score with the ranks ahead fixed (:func:`bound`): a follower that the joint 
 inside and this one leaves outside needs the vessels ahead to give up some of their own
 score for it. With ``--window-start N`` every follower's mean errors are taken from sample
 ``N`` to the end of the run instead of over its second half (still squared as the bar's): an
-objective that does not know where the bar's half starts, as no controller that cannot see
-the run's end does, scored by the bar all the same. Usage::
+objective blind to where the bar's half starts, as every follower is (none sees the goal),
+scored by the bar all the same. Usage::
 
     python benchmarks/open_loop_bound.py --formation params/formations/diamond8.yaml
         --goal 480,300 [--goal X,Y ...] [--models models] [--iterations 3000]
