@@ -49,10 +49,14 @@ STEP_LIMIT = 300
 
 
 class OpenLoopRollout(chain_tuning.ChainRollout):
-    """A :class:`ChainRollout` whose followers replay ``accel`` and ``turn_rate`` ``(S, F)``."""
+    """A :class:`ChainRollout` whose followers replay ``accel`` and ``turn_rate`` ``(S, F)``.
+
+    ``leader`` is the loaded leader :class:`usv_policy.actor.Actor` (:func:`load_models`).
+    """
 
     def __init__(self, formation, limits, leader, layout, accel, turn_rate):
-        super().__init__(formation, limits, leader, {}, layout, torch.float64)
+        super().__init__(formation, limits, leader.module, {}, layout, torch.float64,
+                         leader_ease_out_s=leader.ease_out_s)
         # Replayed actions need no plans of the vessels ahead.
         self.followed_plan_horizon = 0
         self.accel = accel
@@ -84,9 +88,13 @@ class OpenLoopRollout(chain_tuning.ChainRollout):
 
 
 def load_models(models, limits):
-    """Return ``(layout, leader, followers)``: the actor set in ``models``, validated."""
+    """Return ``(layout, leader, followers)``: the actor set in ``models``, validated.
+
+    The leader is the loaded :class:`usv_policy.actor.Actor` (its law's ease-out time is in
+    its file), the followers are the TorchScript modules.
+    """
     layout = chain_tuning.model_follower_layout(models)
-    leader = load_actor(models, 'leader', layout, limits).module
+    leader = load_actor(models, 'leader', layout, limits)
     followers = {role: load_actor(models, role, layout, limits).module
                  for role in chain_tuning.FOLLOWER_ROLES}
     return layout, leader, followers
@@ -124,8 +132,9 @@ def actors_run(formation, goal, limits, models):
     distance = torch.as_tensor(topology.distance[1:])[None]
     angle = torch.as_tensor(topology.angle[1:])[None]
     target = torch.tensor([goal], dtype=torch.float64)
-    actors = chain_tuning.ChainRollout(formation, limits, leader, followers, layout,
-                                       torch.float64, predictors=plan_methods(followers, layout))
+    actors = chain_tuning.ChainRollout(formation, limits, leader.module, followers, layout,
+                                       torch.float64, predictors=plan_methods(followers, layout),
+                                       leader_ease_out_s=leader.ease_out_s)
     with torch.no_grad():
         states, active = actors.run(start, distance, angle, target, STEP_LIMIT, GOAL_TOLERANCE)
         samples = int(active[:, 0].sum())

@@ -6,7 +6,7 @@ from _paths import formation_file
 from hypothesis import given, strategies as st
 import numpy as np
 import pytest
-from usv_formation import classical, kinematics, mdp
+from usv_formation import classical, kinematics, mdp, metrics
 from usv_formation.angles import wrap_angle
 from usv_formation.formation import load_formation
 from usv_formation.geometry import formation_angle, formation_distance, LEFT, RIGHT
@@ -321,3 +321,55 @@ def test_a_leader_reaches_a_goal_inside_its_turning_circle_where_turning_alone_c
     assert closest_approach(turning_alone) > 10.0
     assert closest_approach(
         lambda leader: float(classical.leader_action(leader, np.asarray(goal), limits))) < 5.0
+
+
+def test_a_leader_eases_out_of_its_turn_far_from_the_goal_and_not_near_it():
+    leader = state(250.0, 250.0, 5.0, 90.0)
+    limit = 4.0 * DEG
+    for side in (1.0, -1.0):
+        # 200 m out, 10 deg to the side: at most 10 deg / 8 s, in the command's own sense.
+        bearing = (90.0 + side * 10.0) * DEG
+        goal = (250.0 + 200.0 * math.cos(bearing), 250.0 + 200.0 * math.sin(bearing))
+        bound = 10.0 * DEG / 8.0
+        for command, expected in ((side * limit, side * bound),
+                                  (side * 0.5 * DEG, side * 0.5 * DEG),
+                                  (-side * limit, -side * bound)):
+            assert float(mdp.ease_out_of_turn(command, leader, *goal, 8.0)) == pytest.approx(
+                expected)
+        assert float(mdp.ease_out_of_turn(side * limit, leader, *goal, 0.0)) == side * limit
+    # Within EASE_OUT_DISTANCE_FACTOR x 5 m/s x 8 s = 80 m of the goal, the law as it is.
+    near = (250.0 + 70.0 * math.cos(100.0 * DEG), 250.0 + 70.0 * math.sin(100.0 * DEG))
+    assert float(mdp.ease_out_of_turn(limit, leader, *near, 8.0)) == limit
+    batched = mdp.ease_out_of_turn(np.full(2, limit), np.stack([leader, leader]),
+                                   np.array([goal[0], near[0]]), np.array([goal[1], near[1]]),
+                                   8.0)
+    assert batched.tolist() == pytest.approx([10.0 * DEG / 8.0, limit])
+
+
+OTHER_GOALS = ((480.0, 300.0), (300.0, 20.0), (20.0, 200.0), (150.0, 480.0))
+
+
+@pytest.mark.parametrize('goal', OUTSIDE_GOALS[:4] + OTHER_GOALS)
+def test_a_leader_that_eases_out_spreads_its_exit_and_reaches_its_goal_in_time(goal):
+    limits = kinematics.VesselLimits()
+    bounds = kinematics.action_bounds([True], limits)
+    start = state(250.0, 250.0, 5.0, 90.0)
+
+    def run(ease_out_s):
+        leader, turns = start[None], []
+        while mdp.goal_distance(leader[0], *goal) > 5.0 and len(turns) < 300:
+            turn = mdp.ease_out_of_turn(classical.leader_action(leader[0], goal, limits),
+                                        leader[0], *goal, ease_out_s)
+            turns.append(float(turn))
+            leader = kinematics.step(leader, np.zeros(1), np.array([turn]), bounds,
+                                     limits.sample_time)
+        return np.abs(turns)
+
+    def exit_samples(turns):
+        return int(np.sum((turns > 0.05 * DEG) & (turns < 0.95 * limits.leader_turn_rate_max)))
+
+    sharp, eased = run(0.0), run(8.0)
+    assert exit_samples(sharp) <= 1 < 5 <= exit_samples(eased)
+    ratio = metrics.leader_time_ratio(len(eased), start, goal, limits.formation_speed,
+                                      limits.leader_turn_rate_max, limits.sample_time)
+    assert ratio <= 1.05

@@ -104,6 +104,23 @@ def test_leader_turn_bound_wider_or_lopsided_is_refused(model_copy, field, low, 
         load_actor(str(model_copy), 'leader', shipped_layout(), LIMITS)
 
 
+def test_a_leaders_ease_out_time_is_read_and_0_without_one(model_copy):
+    edit(model_copy / 'leader.json', lambda m: m.update(ease_out_s=6.5))
+    assert load_actor(str(model_copy), 'leader', shipped_layout(), LIMITS).ease_out_s == 6.5
+    edit(model_copy / 'leader.json', lambda m: m.pop('ease_out_s'))
+    assert load_actor(str(model_copy), 'leader', shipped_layout(), LIMITS).ease_out_s == 0.0
+
+
+@pytest.mark.parametrize('role, value', [
+    ('leader', -1.0), ('leader', 'slow'), ('leader', True), ('leader', float('inf')),
+    ('right', 8.0),
+])
+def test_a_bad_ease_out_time_or_one_in_a_follower_file_is_refused(model_copy, role, value):
+    edit(model_copy / f'{role}.json', lambda m: m.update(ease_out_s=value))
+    with pytest.raises(ActorMetadataError, match=f"{role}.json: metadata field 'ease_out_s'"):
+        load_actor(str(model_copy), role, shipped_layout(), LIMITS)
+
+
 def test_layout_other_than_the_models_is_refused():
     other = next(name for name in mdp.FOLLOWER_LAYOUTS if name != shipped_layout())
     with pytest.raises(ActorMetadataError, match='observation_layout.name'):

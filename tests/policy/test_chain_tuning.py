@@ -72,15 +72,15 @@ def test_torch_observation_is_the_cores(layout):
 
 def shipped_rollout(formation, dtype=torch.float64):
     layout = chain_tuning.model_follower_layout(MODELS)
-    leader = load_actor(MODELS, 'leader', layout, LIMITS).module
+    leader = load_actor(MODELS, 'leader', layout, LIMITS)
     sources = {role: load_actor(MODELS, role, layout, LIMITS)
                for role in chain_tuning.FOLLOWER_ROLES}
     followers = {role: chain_tuning.trainable_actor(source) for role, source in sources.items()}
     predictors = {role: chain_tuning.trainable_predictor(
         source, followers[role].obs_scale, mdp.PLAN_HORIZON, LIMITS.follower_turn_rate_max)
         for role, source in sources.items()}
-    return chain_tuning.ChainRollout(formation, LIMITS, leader, followers, layout, dtype,
-                                     predictors=predictors)
+    return chain_tuning.ChainRollout(formation, LIMITS, leader.module, followers, layout, dtype,
+                                     predictors=predictors, leader_ease_out_s=leader.ease_out_s)
 
 
 def roll_as_the_evaluator(rollout, formation, goal, models):
@@ -243,6 +243,26 @@ def test_the_leader_leaves_its_turning_circle_in_the_rollout_as_in_the_evaluator
     expected = roll_as_the_evaluator(shipped_rollout(formation), formation, goal, MODELS)[0]
     assert mdp.goal_distance(expected[-1, 0], *goal) <= 5.0
     assert len(expected) < 300
+
+
+def test_a_rollout_behind_a_leader_that_eases_out_is_the_evaluators_run(tmp_path):
+    # The export records the ease-out time in leader.json, where the evaluator's leader (the
+    # nodes') reads it; chain tuning passes the same time to its rollouts.
+    formation = load_formation(os.path.join(ROOT, 'params', 'formations', 'case2.yaml'))
+    goal = (480.0, 300.0)
+    rollout = shipped_rollout(formation)
+    layout = chain_tuning.model_follower_layout(MODELS)
+    leader_paths = {}
+    for ease in (0.0, 8.0):
+        out = str(tmp_path / f'ease{ease:g}')
+        chain_tuning.export(rollout.followers, MODELS, out, {'test': True}, layout,
+                            rollout.predictors, ease)
+        assert load_actor(out, 'leader', layout, LIMITS).ease_out_s == ease
+        rollout.leader_ease_out_s = ease
+        leader_paths[ease] = roll_as_the_evaluator(rollout, formation, goal, out)[0][:, 0]
+    # Eased, the leader leaves its turn towards 480,300 on another path.
+    common = min(len(path) for path in leader_paths.values())
+    assert np.abs(leader_paths[8.0][:common, :2] - leader_paths[0.0][:common, :2]).max() > 1.0
 
 
 def test_a_plan_layout_rollout_is_the_evaluators_run(tmp_path, relative_models):

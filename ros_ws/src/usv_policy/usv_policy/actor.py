@@ -21,6 +21,9 @@ from usv_formation import mdp
 
 ROLES = ('leader', 'left', 'right')
 METADATA_VERSION = 1
+# The leader file's field for :func:`usv_formation.mdp.ease_out_of_turn`'s time (s); files
+# without it are the paper's leader, which does not ease out.
+EASE_OUT_FIELD = 'ease_out_s'
 _ACTION_NAMES = {
     'leader': [('turn_rate', 'rad/s')],
     'left': [('acceleration', 'm/s^2'), ('turn_rate', 'rad/s')],
@@ -174,7 +177,9 @@ class Actor:
     Attributes:
         role, path, metadata, layout (:class:`usv_formation.mdp.ObservationLayout`),
         module (the TorchScript module), action_max (each action's physical bound, from the
-        validated metadata: the leader's may be tighter than its vessel limit).
+        validated metadata: the leader's may be tighter than its vessel limit), ease_out_s
+        (the leader's: the ease-out time of its turns that its followers were tuned behind,
+        :func:`usv_formation.mdp.ease_out_of_turn`; 0 without one, and for a follower).
     """
 
     def __init__(self, path, metadata, layout, module):
@@ -184,6 +189,7 @@ class Actor:
         self.layout = layout
         self.module = module
         self.action_max = [float(action['max']) for action in metadata['actions']]
+        self.ease_out_s = float(metadata.get(EASE_OUT_FIELD, 0.0))
 
     def __call__(self, observation):
         """``(D,)`` or ``(B, D)`` raw observation -> ``(A,)`` or ``(B, A)`` float64 action."""
@@ -233,12 +239,25 @@ def validate_metadata(path, metadata, role, layout, bounds):
             raise _mismatch(path, f'actions.{name}.max', high, f'a value in (0, {bound:g}]')
         if not math.isclose(action.get('min', math.nan), -high, rel_tol=1e-6, abs_tol=1e-9):
             raise _mismatch(path, f'actions.{name}.min', action.get('min'), -high)
+    if EASE_OUT_FIELD in metadata:
+        ease = metadata[EASE_OUT_FIELD]
+        if (role != 'leader' or isinstance(ease, bool) or not isinstance(ease, (int, float))
+                or not 0.0 <= ease < math.inf):
+            raise ActorMetadataError(f'{path}: metadata field {EASE_OUT_FIELD!r} is {ease!r}; '
+                                     'it must be a finite number >= 0 (s), in a leader file')
     if layout.followed_plan_horizon:
         plan = metadata.get('plan_output') or {}
         wanted = {'horizon': layout.followed_plan_horizon, 'unit': 'rad/s'}
         found = {key: plan.get(key) for key in wanted}
         if found != wanted:
             raise _mismatch(path, 'plan_output', found, wanted)
+
+
+def write_metadata(path, metadata):
+    """Write a model's ``metadata`` to ``path`` as indented JSON with a final newline."""
+    with open(path, 'w', encoding='utf-8') as stream:
+        json.dump(metadata, stream, indent=2)
+        stream.write('\n')
 
 
 def load_actor(models_dir, role, follower_layout, limits):

@@ -42,8 +42,8 @@ import numpy as np
 import torch
 from usv_formation import formation as formation_lib, kinematics, mdp
 from usv_formation.formation import LEFT
-from usv_policy.actor import (ExportedActor, load_actor, PlanningActor, PlanPredictor,
-                              split_state_dict)
+from usv_policy.actor import (EASE_OUT_FIELD, ExportedActor, load_actor, PlanningActor,
+                              PlanPredictor, split_state_dict, write_metadata)
 from usv_policy.evaluate import model_follower_layout
 from usv_policy.train import (git_commit, load_config, run_command, seed_everything,
                               TrainingFormation)
@@ -72,6 +72,11 @@ class ChainTuningConfig:
             units in each of its two hidden layers), by its own Adam at ``plan_lr`` on
             :meth:`ChainRollout.plan_loss`, and exports it in the follower files (``plan``);
             it goes on from the source's where the source files have one.
+        leader_ease_out_s: the ease-out time (s) of the leader's turns
+            (:func:`usv_formation.mdp.ease_out_of_turn`) in the rollouts, written into the
+            exported ``leader.json`` (``ease_out_s``) so that the nodes and the evaluator
+            run the leader the followers were tuned behind; the source leader's own value is
+            replaced. 0: the paper's leader, which stops turning within a sample.
 
     Episodes (the names and meanings of :class:`usv_policy.train.TrainConfig`'s fields):
         formation, vessels: the formation rolled out and the vessel limits.
@@ -165,6 +170,7 @@ class ChainTuningConfig:
     export_dir: str = 'models'
     follower_layout: str = ''
     added_input_scale: float = 10.0
+    leader_ease_out_s: float = 0.0
     formation: str = 'params/formations/training_deep.yaml'
     alternate_formations: list = field(default_factory=list)
     vessels: str = 'params/vessels.yaml'
@@ -247,6 +253,7 @@ class ChainTuningConfig:
              or self.follower_layout in mdp.FOLLOWER_LAYOUTS,
              f"'' or one of {sorted(mdp.FOLLOWER_LAYOUTS)}"),
             ('added_input_scale', self.added_input_scale > 0.0, '> 0'),
+            ('leader_ease_out_s', 0.0 <= self.leader_ease_out_s < math.inf, 'finite and >= 0'),
             ('plan_lr', self.plan_lr > 0.0, '> 0'),
             ('plan_hidden', self.plan_hidden >= 1, '>= 1'),
             ('validation_envs', self.validation_envs >= 0, '>= 0'),
@@ -464,11 +471,15 @@ class ChainRollout:
             ``{'left': f, 'right': f}``: each follower's prediction of its own next turn
             commands from its observation (:class:`usv_policy.actor.PlanPredictor`, or a
             loaded file's ``plan`` method).
+        leader_ease_out_s: the leader's ease-out time
+            (:func:`usv_formation.mdp.ease_out_of_turn`; a loaded leader's ``ease_out_s``).
     """
 
     def __init__(self, formation, limits, leader, followers, layout, dtype=torch.float32,
-                 state_grad_clip=0.0, predictors=None, chain_gradient_scale=1.0):
+                 state_grad_clip=0.0, predictors=None, chain_gradient_scale=1.0,
+                 leader_ease_out_s=0.0):
         topology = formation.topology()
+        self.leader_ease_out_s = leader_ease_out_s
         self.chain_gradient_scale = chain_gradient_scale
         self.topology = topology
         self.predictors = predictors
@@ -581,9 +592,10 @@ class ChainRollout:
     def leader_turn(self, leader, goal):
         """Return the leader's turn rate ``(K, 1)`` at its states ``(K, 4)``.
 
-        Its actor's, held at 0 while the goal is inside its turning circle as the product's
-        leader holds it (:func:`usv_formation.mdp.escape_turning_circle`), decided by the same
-        core test on the states' values.
+        Its actor's, eased out of turns and held at 0 while the goal is inside its turning
+        circle as the product's leader is (:func:`usv_formation.mdp.ease_out_of_turn`,
+        :func:`usv_formation.mdp.escape_turning_circle`), by the same core functions on the
+        states' values: the leader's path carries no gradient.
         """
         bearing = torch.atan2(goal[:, 1] - leader[:, kinematics.Y],
                               goal[:, 0] - leader[:, kinematics.X])
@@ -592,10 +604,12 @@ class ChainRollout:
                 wrap_angle(bearing - leader[:, kinematics.HEADING])[:, None].float()
             ).to(self.dtype)
         leader_values, goal_values = leader.detach().numpy(), goal.detach().numpy()
-        inside = mdp.goal_inside_turning_circle(
-            leader_values, goal_values[:, 0], goal_values[:, 1],
-            float(self.leader.action_bound[0]), self.limits.sample_time)
-        return turn.masked_fill(torch.as_tensor(inside)[:, None], 0.0)
+        turn = mdp.ease_out_of_turn(turn.numpy()[:, 0], leader_values, goal_values[:, 0],
+                                    goal_values[:, 1], self.leader_ease_out_s)
+        turn = mdp.escape_turning_circle(turn, leader_values, goal_values[:, 0],
+                                         goal_values[:, 1], float(self.leader.action_bound[0]),
+                                         self.limits.sample_time)
+        return torch.as_tensor(turn, dtype=self.dtype)[:, None]
 
     def leader_plans(self, leader, goal, samples):
         """Return the leader's turn commands at its next ``samples`` samples, ``(K, samples)``.
@@ -770,16 +784,22 @@ def draw_episodes(envs):
             torch.as_tensor(env.goal, dtype=torch.float32))
 
 
-def export(followers, source, out_dir, record, layout, predictors=None):
+def export(followers, source, out_dir, record, layout, predictors=None, leader_ease_out_s=0.0):
     """Write the tuned follower actors (``layout``) and the source's leader to ``out_dir``.
 
-    With ``predictors`` each follower file also carries its plan predictor (``plan``).
+    With ``predictors`` each follower file also carries its plan predictor (``plan``). The
+    leader's file records ``leader_ease_out_s``, the leader law the followers were tuned
+    behind (none, as the paper's, when 0).
     """
     os.makedirs(out_dir, exist_ok=True)
     if os.path.abspath(source) != os.path.abspath(out_dir):
-        for suffix in ('.pt', '.json'):
-            shutil.copyfile(os.path.join(source, 'leader' + suffix),
-                            os.path.join(out_dir, 'leader' + suffix))
+        shutil.copyfile(os.path.join(source, 'leader.pt'), os.path.join(out_dir, 'leader.pt'))
+    with open(os.path.join(source, 'leader.json'), encoding='utf-8') as stream:
+        leader_meta = json.load(stream)
+    leader_meta.pop(EASE_OUT_FIELD, None)
+    if leader_ease_out_s > 0.0:
+        leader_meta[EASE_OUT_FIELD] = leader_ease_out_s
+    write_metadata(os.path.join(out_dir, 'leader.json'), leader_meta)
     for role in FOLLOWER_ROLES:
         with warnings.catch_warnings():
             # TorchScript is deprecated in torch 2.13 but is the format the nodes load.
@@ -805,9 +825,7 @@ def export(followers, source, out_dir, record, layout, predictors=None):
             meta['plan_output'] = {'horizon': mdp.follower_layout(layout).followed_plan_horizon,
                                    'unit': 'rad/s', 'bound': predictors[role].bound,
                                    'first_step': 'next'}
-        with open(os.path.join(out_dir, f'{role}.json'), 'w', encoding='utf-8') as stream:
-            json.dump(meta, stream, indent=2)
-            stream.write('\n')
+        write_metadata(os.path.join(out_dir, f'{role}.json'), meta)
 
 
 def parse_args(argv=None):
@@ -1003,7 +1021,8 @@ def tune(config, checkpoint, group):
             for formation in formations]
     rollouts = [ChainRollout(formation, limits, leader, followers, layout,
                              state_grad_clip=config.state_grad_clip, predictors=predictors,
-                             chain_gradient_scale=config.chain_gradient_scale)
+                             chain_gradient_scale=config.chain_gradient_scale,
+                             leader_ease_out_s=config.leader_ease_out_s)
                 for formation in formations]
     # (rollout, episodes) per formation; the validation loss is their mean.
     validation = None
@@ -1153,7 +1172,8 @@ def tune(config, checkpoint, group):
         record['weight_average'] = {'start': config.weight_average_start,
                                     'every': config.weight_average_every,
                                     'iterates': average.count}
-    export(followers, config.init_from, config.export_dir, record, layout, predictors)
+    export(followers, config.init_from, config.export_dir, record, layout, predictors,
+           config.leader_ease_out_s)
     print(f'done in {elapsed:.0f} s; exported {config.export_dir}'
           + (f' (iteration {best["iteration"]}, validation loss {best["loss"]:.3f})'
              if best['followers'] is not None else ''), flush=True)

@@ -23,6 +23,7 @@ import sys
 import numpy as np
 from usv_formation import classical, kinematics, metrics
 from usv_formation.formation import CORNER_GOALS, LEADER, load_formation
+from usv_policy.actor import write_metadata
 from usv_policy.rollout import DdpgController, run_formation
 
 DEFAULT_FORMATIONS = [f'params/formations/case{i}.yaml' for i in range(1, 5)]
@@ -157,9 +158,7 @@ def record_evaluation(models_dir, runs):
         with open(path, encoding='utf-8') as stream:
             meta = json.load(stream)
         meta.setdefault('evaluation', {})[key] = summary
-        with open(path, 'w', encoding='utf-8') as stream:
-            json.dump(meta, stream, indent=2)
-            stream.write('\n')
+        write_metadata(path, meta)
 
 
 def main(argv=None):

@@ -44,11 +44,15 @@ def vessel_command(actor, role, own_state, followed_state=None, goal=None, slot=
             turn commands at its next samples, for the vessel behind it.
 
     Returns:
-        ``(accel, turn_rate)`` as floats; the leader's acceleration is 0.
+        ``(accel, turn_rate)`` as floats; the leader's acceleration is 0, its turn its
+        actor's, eased out of turns as its file records
+        (:func:`usv_formation.mdp.ease_out_of_turn`) and held at 0 inside its turning circle.
     """
     if role == LEADER:
         own_state = np.asarray(own_state)
-        turn_rate = actor(mdp.leader_observation(own_state, goal[0], goal[1]))[0]
+        turn_rate = mdp.ease_out_of_turn(
+            actor(mdp.leader_observation(own_state, goal[0], goal[1]))[0], own_state, goal[0],
+            goal[1], actor.ease_out_s)
         return 0.0, float(mdp.escape_turning_circle(turn_rate, own_state, goal[0], goal[1],
                                                     actor.action_max[0], limits.sample_time))
     distance, angle = slot

@@ -25,7 +25,6 @@ import argparse
 import contextlib
 import dataclasses
 from dataclasses import dataclass, field
-import json
 import math
 import os
 import random
@@ -612,7 +611,7 @@ def export_actors(actor, config, obs_scale, layouts, limits, out_dir, extra=None
     ``(B, D)``, to the physical action (``[turn_rate]`` for the leader, ``[accel,
     turn_rate]`` for followers), with the input scaling and the action bounds baked in.
     """
-    from usv_policy.actor import ExportedActor
+    from usv_policy.actor import ExportedActor, write_metadata
 
     os.makedirs(out_dir, exist_ok=True)
     bounds = action_scale(limits, config.leader_turn_rate_cap_deg)
@@ -651,9 +650,7 @@ def export_actors(actor, config, obs_scale, layouts, limits, out_dir, extra=None
             'torch_version': torch.__version__,
         }
         meta.update(extra or {})
-        with open(os.path.join(out_dir, f'{role}.json'), 'w', encoding='utf-8') as stream:
-            json.dump(meta, stream, indent=2)
-            stream.write('\n')
+        write_metadata(os.path.join(out_dir, f'{role}.json'), meta)
         paths[role] = path
     return paths
 
