@@ -14,7 +14,8 @@ added_input_scale: 10.0    # input gain of the widened plan inputs (rad/s: 0.07 
 leader_ease_out_s: 8.0     # s: the leader eases out of its turns (usv_formation.mdp.
                            # ease_out_of_turn) in the rollouts, and its exported leader.json
                            # says so; 0: the paper's leader (session 37: 8 s put 425 and 426
-                           # followers inside past the corners on two seeds against 408 and 410)
+                           # followers inside past the corners on two seeds, 5 s 418 and 420,
+                           # 0 408 and 410)
 
 # Episodes, drawn by the DDPG trainer's env (the names of TrainConfig's fields)
 formation: params/formations/training_diamond.yaml  # diamond8's chains at the training slots
