@@ -11,11 +11,12 @@ follower_layout: relative_plan_slot_followed_plan  # widens the source ('relativ
                            # leader plan, the follower's own slot and the followed vessel's plan
                            # (the leader's, or a follower's prediction of its own turns); '': keep
 added_input_scale: 10.0    # input gain of the widened plan inputs (rad/s: 0.07 -> 0.7)
-leader_ease_out_s: 8.0     # s: the leader eases out of its turns (usv_formation.mdp.
-                           # ease_out_of_turn) in the rollouts, and its exported leader.json
-                           # says so; 0: the paper's leader (session 37: 8 s put 425 and 426
-                           # followers inside past the corners on two seeds, 5 s 418 and 420,
-                           # 0 408 and 410)
+leader_ease_out_s: 24.0    # s: the leader's turn rate ramps down to 0 over this time at the
+                           # end of its turns (usv_formation.mdp.ease_out_of_turn) in the
+                           # rollouts, and its exported leader.json says so; 0: the paper's
+                           # leader (session 38: 24 s put 428 and 431 followers inside past
+                           # the corners on two seeds, 32 s 429 and 430; session 37's
+                           # exponential law at 8 s 425 and 426; the paper's leader 408, 410)
 
 # Episodes, drawn by the DDPG trainer's env (the names of TrainConfig's fields)
 formation: params/formations/training_diamond.yaml  # diamond8's chains at the training slots

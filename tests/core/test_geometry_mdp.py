@@ -327,23 +327,25 @@ def test_a_leader_eases_out_of_its_turn_far_from_the_goal_and_not_near_it():
     leader = state(250.0, 250.0, 5.0, 90.0)
     limit = 4.0 * DEG
     for side in (1.0, -1.0):
-        # 200 m out, 10 deg to the side: at most 10 deg / 8 s, in the command's own sense.
+        # 200 m out, 10 deg to the side: at most sqrt(2 x 4 deg/s / 24 s x 10 deg) = 1.83
+        # deg/s, in the command's own sense.
         bearing = (90.0 + side * 10.0) * DEG
         goal = (250.0 + 200.0 * math.cos(bearing), 250.0 + 200.0 * math.sin(bearing))
-        bound = 10.0 * DEG / 8.0
+        bound = math.sqrt(2.0 * limit / 24.0 * 10.0 * DEG)
         for command, expected in ((side * limit, side * bound),
                                   (side * 0.5 * DEG, side * 0.5 * DEG),
                                   (-side * limit, -side * bound)):
-            assert float(mdp.ease_out_of_turn(command, leader, *goal, 8.0)) == pytest.approx(
-                expected)
-        assert float(mdp.ease_out_of_turn(side * limit, leader, *goal, 0.0)) == side * limit
-    # Within EASE_OUT_DISTANCE_FACTOR x 5 m/s x 8 s = 80 m of the goal, the law as it is.
-    near = (250.0 + 70.0 * math.cos(100.0 * DEG), 250.0 + 70.0 * math.sin(100.0 * DEG))
-    assert float(mdp.ease_out_of_turn(limit, leader, *near, 8.0)) == limit
+            assert float(mdp.ease_out_of_turn(command, leader, *goal, limit, 24.0)) == (
+                pytest.approx(expected))
+        assert float(mdp.ease_out_of_turn(side * limit, leader, *goal, limit, 0.0)) == (
+            side * limit)
+    # Within EASE_OUT_DISTANCE_FACTOR x 5 m/s x 24 s = 120 m of the goal, the law as it is.
+    near = (250.0 + 110.0 * math.cos(100.0 * DEG), 250.0 + 110.0 * math.sin(100.0 * DEG))
+    assert float(mdp.ease_out_of_turn(limit, leader, *near, limit, 24.0)) == limit
     batched = mdp.ease_out_of_turn(np.full(2, limit), np.stack([leader, leader]),
                                    np.array([goal[0], near[0]]), np.array([goal[1], near[1]]),
-                                   8.0)
-    assert batched.tolist() == pytest.approx([10.0 * DEG / 8.0, limit])
+                                   limit, 24.0)
+    assert batched.tolist() == pytest.approx([bound, limit])
 
 
 OTHER_GOALS = ((480.0, 300.0), (300.0, 20.0), (20.0, 200.0), (150.0, 480.0))
@@ -359,7 +361,8 @@ def test_a_leader_that_eases_out_spreads_its_exit_and_reaches_its_goal_in_time(g
         leader, turns = start[None], []
         while mdp.goal_distance(leader[0], *goal) > 5.0 and len(turns) < 300:
             turn = mdp.ease_out_of_turn(classical.leader_action(leader[0], goal, limits),
-                                        leader[0], *goal, ease_out_s)
+                                        leader[0], *goal, limits.leader_turn_rate_max,
+                                        ease_out_s)
             turns.append(float(turn))
             leader = kinematics.step(leader, np.zeros(1), np.array([turn]), bounds,
                                      limits.sample_time)
@@ -368,8 +371,9 @@ def test_a_leader_that_eases_out_spreads_its_exit_and_reaches_its_goal_in_time(g
     def exit_samples(turns):
         return int(np.sum((turns > 0.05 * DEG) & (turns < 0.95 * limits.leader_turn_rate_max)))
 
-    sharp, eased = run(0.0), run(8.0)
-    assert exit_samples(sharp) <= 1 < 5 <= exit_samples(eased)
+    # Ramped down over 24 s, the turn's end spans most of those 24 samples.
+    sharp, eased = run(0.0), run(24.0)
+    assert exit_samples(sharp) <= 1 < 15 <= exit_samples(eased)
     ratio = metrics.leader_time_ratio(len(eased), start, goal, limits.formation_speed,
                                       limits.leader_turn_rate_max, limits.sample_time)
     assert ratio <= 1.05

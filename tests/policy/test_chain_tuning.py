@@ -253,7 +253,7 @@ def test_a_rollout_behind_a_leader_that_eases_out_is_the_evaluators_run(tmp_path
     rollout = shipped_rollout(formation)
     layout = chain_tuning.model_follower_layout(MODELS)
     leader_paths = {}
-    for ease in (0.0, 8.0):
+    for ease in (0.0, 24.0):
         out = str(tmp_path / f'ease{ease:g}')
         chain_tuning.export(rollout.followers, MODELS, out, {'test': True}, layout,
                             rollout.predictors, ease)
@@ -262,7 +262,7 @@ def test_a_rollout_behind_a_leader_that_eases_out_is_the_evaluators_run(tmp_path
         leader_paths[ease] = roll_as_the_evaluator(rollout, formation, goal, out)[0][:, 0]
     # Eased, the leader leaves its turn towards 480,300 on another path.
     common = min(len(path) for path in leader_paths.values())
-    assert np.abs(leader_paths[8.0][:common, :2] - leader_paths[0.0][:common, :2]).max() > 1.0
+    assert np.abs(leader_paths[24.0][:common, :2] - leader_paths[0.0][:common, :2]).max() > 1.0
 
 
 def test_a_plan_layout_rollout_is_the_evaluators_run(tmp_path, relative_models):

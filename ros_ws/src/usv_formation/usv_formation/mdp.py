@@ -38,9 +38,10 @@ PLAN_HORIZON = 10
 # (:func:`plan_window`), so that no rank waits for the rank ahead to answer first.
 PLAN_RELAY = 10
 # :func:`ease_out_of_turn` eases the leader's turns only farther from its goal than this
-# many times the distance it covers in its ease-out time: eased everywhere at 8 s, a leader
-# circled 15 of benchmarks/random_goals.py's 60 goals on case1 for good; with 2, none.
-EASE_OUT_DISTANCE_FACTOR = 2.0
+# many times the distance it covers in its ease-out time: eased everywhere at 24 s, a leader
+# circled 13 of benchmarks/random_goals.py's 60 goals on each of case1 to case4 for good;
+# with 1, none.
+EASE_OUT_DISTANCE_FACTOR = 1.0
 
 
 @dataclass(frozen=True)
@@ -173,25 +174,28 @@ def escape_turning_circle(turn_rate, leader_state, goal_x, goal_y, turn_rate_max
     return np.where(inside, 0.0, turn_rate)
 
 
-def ease_out_of_turn(turn_rate, leader_state, goal_x, goal_y, ease_out_s):
-    """Return the leader's ``turn_rate``, at most ``|bearing error| / ease_out_s`` far out.
+def ease_out_of_turn(turn_rate, leader_state, goal_x, goal_y, turn_rate_max, ease_out_s):
+    """Return the leader's ``turn_rate``, ramped down to 0 over ``ease_out_s`` far out.
 
     A leader that turns at its limit until it heads at the goal stops turning within one
     sample; every vessel behind it then has to swing its heading by what its slot lagged in
     the turn (a slot 40 m behind a vessel turning at 4 deg/s jumps sideways at about 2.8
-    m/s), which no follower's turn limit can follow at once. Bounded so, the bearing error
-    of the turn's last ``ease_out_s`` seconds decays by ``1 - T / ease_out_s`` per sample
-    and the exit is spread over about that long. Within ``EASE_OUT_DISTANCE_FACTOR *
-    speed * ease_out_s`` of the goal, where the bearing moves too fast for such a slow law
-    to close on it, the law is left as it is, so that the goal is still reached.
-    ``ease_out_s`` 0 leaves it as it is everywhere (the paper's leader). Not part of the
-    paper's MDP: chain tuning tunes the followers behind the leader law its models record
-    (:class:`usv_policy.actor.Actor`'s ``ease_out_s``).
+    m/s), which no follower's turn limit can follow at once. Bounded by
+    ``sqrt(2 * a * |bearing error|)`` with ``a = turn_rate_max / ease_out_s``, the turn rate
+    falls from the limit to 0 at the constant rate ``a`` (rad/s^2) over the turn's last
+    ``ease_out_s`` seconds, which it reaches ``turn_rate_max * ease_out_s / 2`` rad before
+    the goal's bearing, so that every slot's sideways speed changes at a constant rate too.
+    Within ``EASE_OUT_DISTANCE_FACTOR * speed * ease_out_s`` of the goal, where the bearing
+    moves too fast for so slow a law to close on it, the law is left as it is, so that the
+    goal is still reached. ``ease_out_s`` 0 leaves it as it is everywhere (the paper's
+    leader). Not part of the paper's MDP: chain tuning tunes the followers behind the leader
+    law its models record (:class:`usv_policy.actor.Actor`'s ``ease_out_s``).
     """
     if ease_out_s <= 0.0:
         return turn_rate
+    bearing_error = np.abs(goal_bearing_error(leader_state, goal_x, goal_y))
     eased = np.sign(turn_rate) * np.minimum(
-        np.abs(turn_rate), np.abs(goal_bearing_error(leader_state, goal_x, goal_y)) / ease_out_s)
+        np.abs(turn_rate), np.sqrt(2.0 * turn_rate_max / ease_out_s * bearing_error))
     far = (goal_distance(leader_state, goal_x, goal_y)
            > EASE_OUT_DISTANCE_FACTOR * leader_state[..., SPEED] * ease_out_s)
     return np.where(far, eased, turn_rate)

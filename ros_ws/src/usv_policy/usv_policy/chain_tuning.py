@@ -604,10 +604,11 @@ class ChainRollout:
                 wrap_angle(bearing - leader[:, kinematics.HEADING])[:, None].float()
             ).to(self.dtype)
         leader_values, goal_values = leader.detach().numpy(), goal.detach().numpy()
+        turn_rate_max = float(self.leader.action_bound[0])
         turn = mdp.ease_out_of_turn(turn.numpy()[:, 0], leader_values, goal_values[:, 0],
-                                    goal_values[:, 1], self.leader_ease_out_s)
+                                    goal_values[:, 1], turn_rate_max, self.leader_ease_out_s)
         turn = mdp.escape_turning_circle(turn, leader_values, goal_values[:, 0],
-                                         goal_values[:, 1], float(self.leader.action_bound[0]),
+                                         goal_values[:, 1], turn_rate_max,
                                          self.limits.sample_time)
         return torch.as_tensor(turn, dtype=self.dtype)[:, None]
 

@@ -52,7 +52,7 @@ def vessel_command(actor, role, own_state, followed_state=None, goal=None, slot=
         own_state = np.asarray(own_state)
         turn_rate = mdp.ease_out_of_turn(
             actor(mdp.leader_observation(own_state, goal[0], goal[1]))[0], own_state, goal[0],
-            goal[1], actor.ease_out_s)
+            goal[1], actor.action_max[0], actor.ease_out_s)
         return 0.0, float(mdp.escape_turning_circle(turn_rate, own_state, goal[0], goal[1],
                                                     actor.action_max[0], limits.sample_time))
     distance, angle = slot
