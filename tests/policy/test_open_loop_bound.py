@@ -73,7 +73,9 @@ def test_rank_by_rank_moves_one_rank_and_leaves_the_ranks_ahead_as_they_are():
     with torch.no_grad():
         before = open_loop_bound.group_loss(rollout, run_args, config, behind)
         ahead_before = open_loop_bound.group_loss(rollout, run_args, config, ~behind)
-    open_loop_bound.descend(rollout, run_args, config, behind, 30, 3e-3)
+    # Adam's first steps at the benchmark's rate raise this loss; 30 of them found no lower
+    # point from session 39's actors, 100 do.
+    open_loop_bound.descend(rollout, run_args, config, behind, 100, 3e-3)
     # The second rank's score pulls on the first rank's actions too; they must not move.
     assert torch.equal(rollout.accel[:, ~behind], accel[:, ~behind])
     assert torch.equal(rollout.turn_rate[:, ~behind], turn_rate[:, ~behind])
