@@ -43,6 +43,10 @@ angle_scale_deg: 2.0
 objective: bar             # each follower's second-half mean errors, squared ('samples': every sample)
 loss_start: 10             # first sample counted by 'samples'
 outlier_cap: 0.0           # > 0: a follower's mean error beyond it counts linearly, not squared
+bar_count_weight: 2.0      # > 0: each follower also counts this times a smooth count of its
+bar_count_width: 0.25      # being outside the bar, sharp to within this of the bar's edge
+                           # (session 40, weight 2: 430 and 431 past the corners on seeds 3
+                           # and 1, 4 and 4 followers in feasible slots outside, against 6)
 infeasible_slot_weight: 0.0  # weight of a follower whose slot fails the steady-turn check
                            # (session 28: 0, no controller can hold such a slot)
 infeasible_slot_angle_share: 1.0  # share of that weight its angle error gets (0: distance only)

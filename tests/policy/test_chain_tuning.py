@@ -727,6 +727,24 @@ def test_the_outlier_cap_makes_errors_beyond_it_count_linearly():
         pytest.approx((2 * 2.0 * 3.0 - 4.0 + 1.0) / 2))
 
 
+def test_the_bar_count_adds_a_smooth_count_of_the_followers_outside_the_bar():
+    active = torch.ones(5, 1)
+    # Followers 0.2 m, 1 m and 3 m off at every sample; angles on their slots.
+    distance = torch.tensor([0.2, 1.0, 3.0]).expand(5, 1, 3)
+    angle = torch.zeros(5, 1, 3)
+    squared = chain_tuning.ChainTuningConfig(objective='bar')
+    counted = dataclasses.replace(squared, bar_count_weight=2.0, bar_count_width=0.1)
+    count = (float(chain_tuning.chain_loss(distance, angle, active, counted, 0.0))
+             - float(chain_tuning.chain_loss(distance, angle, active, squared, 0.0))) * 3 / 2.0
+    # Inside on the angle (sigmoid(10) each): nearly 0, one half and nearly 1 outside.
+    assert count == pytest.approx(0.5 + 1.0, abs=1e-3)
+    # The count's gradient is at the bar's edge: next to none inside, none far outside.
+    means = torch.tensor([[0.2, 1.0, 3.0], [0.0, 0.0, 0.0]], requires_grad=True)
+    chain_tuning.soft_outside(means[:, None], 0.1).sum().backward()
+    assert means.grad[0, 1] == pytest.approx(2.5, rel=1e-3)
+    assert abs(float(means.grad[0, 0])) < 1e-2 and abs(float(means.grad[0, 2])) < 1e-6
+
+
 def test_a_window_start_replaces_the_half_of_each_run():
     # Two copies: one counting all 9 samples (its half starts at sample 4), one 5 (at 2).
     active = torch.ones(9, 2)

@@ -104,6 +104,12 @@ class ChainTuningConfig:
             sample from ``loss_start`` on. See :func:`chain_loss`.
         loss_start: the first sample counted by ``'samples'``; the ones before are the
             start transient, which the bar does not score either.
+        bar_count_weight, bar_count_width: with ``'bar'`` and a weight > 0, each follower
+            also counts ``bar_count_weight`` times a smooth count of its being outside the
+            bar (:func:`soft_outside`, its mean errors in the units above, 1 the bar's edge
+            when they are the bar's), whose gradient lies within about ``bar_count_width``
+            of that edge: it pushes the followers near the edge, not those far outside,
+            which the squares already weigh most.
         outlier_cap: with ``'bar'`` and a cap > 0, a follower's mean error beyond the cap
             (in bar units) counts linearly instead of squared (Huber's loss), so that one
             follower far off, say in a copy that starts tangled, cannot steer a whole step;
@@ -192,6 +198,8 @@ class ChainTuningConfig:
     objective: str = 'bar'
     loss_start: int = 10
     outlier_cap: float = 0.0
+    bar_count_weight: float = 0.0
+    bar_count_width: float = 0.25
     infeasible_slot_weight: float = 1.0
     infeasible_slot_angle_share: float = 1.0
     separation_m: float = 0.0
@@ -243,6 +251,8 @@ class ChainTuningConfig:
             ('separation_m', self.separation_m >= 0.0, '>= 0'),
             ('separation_weight', self.separation_weight >= 0.0, '>= 0'),
             ('outlier_cap', self.outlier_cap >= 0.0, '>= 0'),
+            ('bar_count_weight', self.bar_count_weight >= 0.0, '>= 0'),
+            ('bar_count_width', self.bar_count_width > 0.0, '> 0'),
             ('infeasible_slot_weight', 0.0 <= self.infeasible_slot_weight <= 1.0, 'in [0, 1]'),
             ('infeasible_slot_angle_share', 0.0 <= self.infeasible_slot_angle_share <= 1.0,
              'in [0, 1]'),
@@ -703,9 +713,11 @@ def chain_loss(distance_error, angle_error, active, config, smooth=1e-3, total=w
     scores, each follower's mean errors over the second half of its copy's run (the run
     ends where the leader arrives, as in :func:`usv_formation.metrics.summarize_run`), in
     the same units, squared so that the followers furthest outside weigh most (linearly
-    beyond ``config.outlier_cap``, if > 0), and averaged. ``|x|`` is ``sqrt(x^2 + smooth)``,
-    whose gradient is defined at 0. ``total`` (:meth:`WorkerGroup.total`) turns the counts
-    the averages divide by into those of the whole batch, of which this is one worker's part.
+    beyond ``config.outlier_cap``, if > 0), plus ``config.bar_count_weight`` times a smooth
+    count of the followers outside the bar (:func:`soft_outside`), and averaged. ``|x|`` is
+    ``sqrt(x^2 + smooth)``, whose gradient is defined at 0. ``total``
+    (:meth:`WorkerGroup.total`) turns the counts the averages divide by into those of the
+    whole batch, of which this is one worker's part.
     ``weight``, if given, weighs each follower of each rollout: ``(K, F)`` both of its
     errors alike, ``(2, K, F)`` its distance and its angle error apart; its distance weight
     is what it counts for in the averages' divisors. ``window_start`` (``'bar'`` only), if
@@ -727,6 +739,10 @@ def chain_loss(distance_error, angle_error, active, config, smooth=1e-3, total=w
             squares = torch.where(means < cap, means ** 2, 2.0 * cap * means - cap ** 2)
         else:
             squares = means ** 2
+        if config.bar_count_weight > 0.0:
+            # Counted with the follower's distance weight, the one the divisors count.
+            squares = torch.cat([squares[:1] + config.bar_count_weight
+                                 * soft_outside(means, config.bar_count_width), squares[1:]])
         if weight is None:
             return squares.sum() / total(squares.new_tensor(float(squares[0].numel())))
         return (squares * weight).sum() / total(weight[0].sum()).clamp(min=1e-6)
@@ -735,6 +751,16 @@ def chain_loss(distance_error, angle_error, active, config, smooth=1e-3, total=w
         return window_mean(distance + angle, window, total)
     weighted = (distance * weight[0] + angle * weight[1]) * window
     return weighted.sum() / total((window * weight[0]).sum()).clamp(min=1.0)
+
+
+def soft_outside(means, width):
+    """Return a smooth count ``(K, F)`` of followers whose mean errors ``(2, K, F)`` pass 1.
+
+    ``1 - sigmoid((1 - mean_d) / width) * sigmoid((1 - mean_a) / width)``: 1 outside the
+    bar on either error, 0 well inside it on both, its gradient largest within about
+    ``width`` of the bar's edge and small far beyond it.
+    """
+    return 1.0 - torch.sigmoid((1.0 - means) / width).prod(0)
 
 
 def counted_samples(active, first):
