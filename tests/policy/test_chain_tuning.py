@@ -688,6 +688,9 @@ def test_a_run_of_two_workers_resumes_exactly_and_stops_its_helper_on_ctrl_c(
     ('infeasible_slot_weight=2', 'infeasible_slot_weight'),
     ('infeasible_slot_angle_share=-0.5', 'infeasible_slot_angle_share'),
     ('chain_gradient_scale=1.5', 'chain_gradient_scale'),
+    ('bar_count_width=0', 'bar_count_width'),
+    # The recipe's count weight means nothing to the per-sample objective.
+    ('objective=samples', 'bar_count_weight'),
     ('weight_average_start=5', 'weight_average_start'),
     ('weight_average_every=0', 'weight_average_every'),
     # With the default of every 25th iteration no iterate of a 4-iteration run is averaged.

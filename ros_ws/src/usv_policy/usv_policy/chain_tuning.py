@@ -252,6 +252,8 @@ class ChainTuningConfig:
             ('separation_weight', self.separation_weight >= 0.0, '>= 0'),
             ('outlier_cap', self.outlier_cap >= 0.0, '>= 0'),
             ('bar_count_weight', self.bar_count_weight >= 0.0, '>= 0'),
+            ('bar_count_weight', self.bar_count_weight == 0.0 or self.objective == 'bar',
+             "0 unless objective is 'bar'"),
             ('bar_count_width', self.bar_count_width > 0.0, '> 0'),
             ('infeasible_slot_weight', 0.0 <= self.infeasible_slot_weight <= 1.0, 'in [0, 1]'),
             ('infeasible_slot_angle_share', 0.0 <= self.infeasible_slot_angle_share <= 1.0,
