@@ -10,6 +10,10 @@ MODELS = REPO_ROOT / 'models'
 FORMATIONS = REPO_ROOT / 'params' / 'formations'
 # Generous wall-clock safety nets; no assertion depends on speed.
 SAFETY = 120.0
+# The tests count missed commands, so a miss must mean a vessel that did not answer, not a
+# shared host's hiccup: the simulator's 1 s default was missed by three live followers in a CI
+# run while a killed vessel's process went down (one answered 1.01 s late, session 41).
+LOCKSTEP_TIMEOUT = 5.0
 
 
 def have_models():
@@ -54,7 +58,8 @@ class Graph:
         # get low participant ids (the test's own node holds one too).
         self.sim = processes.start(
             ['ros2', 'run', 'usv_sim', 'simulator']
-            + ros_args({'formation': path, 'goal': goal, 'mode': mode, **(sim_params or {})}))
+            + ros_args({'formation': path, 'goal': goal, 'mode': mode,
+                        'lockstep_timeout': LOCKSTEP_TIMEOUT, **(sim_params or {})}))
         self.sim.wait_for_line(r'simulator: mode=')
         self.manager = processes.start(
             ['ros2', 'run', 'usv_sim', 'manager']
