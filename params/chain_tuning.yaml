@@ -20,8 +20,11 @@ leader_ease_out_s: 24.0    # s: the leader's turn rate ramps down to 0 over this
 
 # Episodes, drawn by the DDPG trainer's env (the names of TrainConfig's fields)
 formation: params/formations/training_diamond.yaml  # diamond8's chains at the training slots
-alternate_formations: [params/formations/training_echelons.yaml]  # rolled out in turn with it,
-                           # one per iteration (session 28: same-side chains of three)
+alternate_formations: [params/formations/training_echelons.yaml,
+                       params/formations/training_echelons4.yaml]
+                           # rolled out in turn with it, one per iteration (session 28:
+                           # same-side chains of three; session 41: and of four, 3 and 3
+                           # followers in feasible slots outside on seeds 3 and 1, against 4)
 vessels: params/vessels.yaml
 num_envs: 32               # rollouts per gradient step
 max_steps: 90              # samples per rollout (a copy stops counting where its leader arrives)

@@ -691,13 +691,15 @@ def test_a_run_of_two_workers_resumes_exactly_and_stops_its_helper_on_ctrl_c(
     ('bar_count_width=0', 'bar_count_width'),
     # The recipe's count weight means nothing to the per-sample objective.
     ('objective=samples', 'bar_count_weight'),
+    (('objective=samples', 'bar_count_weight=0', 'outlier_cap=2'), 'outlier_cap'),
     ('weight_average_start=5', 'weight_average_start'),
     ('weight_average_every=0', 'weight_average_every'),
     # With the default of every 25th iteration no iterate of a 4-iteration run is averaged.
     ('weight_average_start=3', 'weight_average_every'),
 ])
 def test_bad_options_are_refused_by_name(tmp_path, capsys, override, named):
-    assert tune(tmp_path, 'bad', '--set', override) == 2
+    overrides = (override,) if isinstance(override, str) else override
+    assert tune(tmp_path, 'bad', *(arg for o in overrides for arg in ('--set', o))) == 2
     assert named in capsys.readouterr().err
     assert not (tmp_path / 'bad').exists()
 

@@ -113,7 +113,8 @@ class ChainTuningConfig:
         outlier_cap: with ``'bar'`` and a cap > 0, a follower's mean error beyond the cap
             (in bar units) counts linearly instead of squared (Huber's loss), so that one
             follower far off, say in a copy that starts tangled, cannot steer a whole step;
-            0 squares every error.
+            0 squares every error. A cap or a count weight > 0 with ``'samples'``, which
+            would ignore them, is refused.
         infeasible_slot_weight: the weight in the loss of a follower whose slot in its
             episode fails the steady-turn check
             (:meth:`usv_formation.formation.Topology.slots_within_limits`: no controller
@@ -251,6 +252,8 @@ class ChainTuningConfig:
             ('separation_m', self.separation_m >= 0.0, '>= 0'),
             ('separation_weight', self.separation_weight >= 0.0, '>= 0'),
             ('outlier_cap', self.outlier_cap >= 0.0, '>= 0'),
+            ('outlier_cap', self.outlier_cap == 0.0 or self.objective == 'bar',
+             "0 unless objective is 'bar'"),
             ('bar_count_weight', self.bar_count_weight >= 0.0, '>= 0'),
             ('bar_count_weight', self.bar_count_weight == 0.0 or self.objective == 'bar',
              "0 unless objective is 'bar'"),
