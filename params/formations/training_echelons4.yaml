@@ -1,8 +1,9 @@
-# A chain-tuning formation of a session-34 experiment (models/TRAINING.md), not of the shipped
-# recipe: a left chain and a right chain of four followers each behind one leader, every
-# follower on the same side as the vessel it follows (training_echelons.yaml one rank deeper),
-# at 30 m and 160 deg, where the fourth ranks still pass the steady-turn check (8.9 m/s in a
-# 4 deg/s turn; at training_echelons' 150 deg they would need 10.0). Not a test case.
+# A chain-tuning formation, in the shipped recipe since session 41 (params/chain_tuning.yaml;
+# first tried in session 34, models/TRAINING.md): a left chain and a right chain of four
+# followers each behind one leader, every follower on the same side as the vessel it follows
+# (training_echelons.yaml one rank deeper), at 30 m and 160 deg, where the fourth ranks still
+# pass the steady-turn check (8.9 m/s in a 4 deg/s turn; at training_echelons' 150 deg they
+# would need 10.0). Not a test case.
 name: training_echelons4
 vessels:
   - {id: usv0, type: leader, position: [250.0, 250.0], heading_deg: 90.0, speed: 5.0}
