@@ -23,8 +23,8 @@ formation: params/formations/training_diamond.yaml  # diamond8's chains at the t
 alternate_formations: [params/formations/training_echelons.yaml,
                        params/formations/training_echelons4.yaml]
                            # rolled out in turn with it, one per iteration (session 28:
-                           # same-side chains of three; session 41: and of four, 3 and 3
-                           # followers in feasible slots outside on seeds 3 and 1, against 4)
+                           # same-side chains of three; session 41: and of four, 2 followers
+                           # in feasible slots outside from make train, 5 without them)
 vessels: params/vessels.yaml
 num_envs: 32               # rollouts per gradient step
 max_steps: 90              # samples per rollout (a copy stops counting where its leader arrives)
