@@ -48,7 +48,9 @@ def start_mission(processes, tmp_path, ros_domain, *extra):
 
 @pytest.mark.ros
 def test_mission_runs_records_and_analyses(processes, tmp_path, ros_domain):
-    runner = start_mission(processes, tmp_path, ros_domain)
+    # The run must miss no command; 5 s, so that a miss means a node that did not answer,
+    # not a shared host's hiccup past the simulator's default 1 s (docs/node_graph.md).
+    runner = start_mission(processes, tmp_path, ros_domain, '--lockstep-timeout', '5')
     assert runner.wait(timeout=170) == 0, runner.describe()
     out = tmp_path / 'run'
     assert 'run ended at step' in runner.stdout
@@ -82,3 +84,31 @@ def test_ctrl_c_leaves_no_process_and_a_closed_bag(processes, tmp_path, ros_doma
     read_bag(bag)
     if moment == 'mid-run':
         assert info['message_count'] > 0
+
+
+def mission_config(tmp_path, *extra):
+    """``(config, parser)`` of a classical case1 mission with ``extra`` arguments."""
+    from usv_tools import mission
+
+    parser = mission.build_parser()
+    args = parser.parse_args(['--formation', str(REPO_ROOT / 'params/formations/case1.yaml'),
+                              '--controller', 'classical', '--output', str(tmp_path / 'run'),
+                              *extra])
+    return mission._config(args, parser)[0]
+
+
+def test_the_lockstep_timeout_reaches_the_simulator(tmp_path):
+    from usv_tools.mission_graph import graph_nodes
+
+    config = mission_config(tmp_path, '--lockstep-timeout', '5')
+    (simulator,) = [spec for spec in graph_nodes(config) if spec.executable == 'simulator']
+    assert simulator.parameters['lockstep_timeout'] == 5.0
+
+
+@pytest.mark.parametrize('value', ['0', 'nan', '601'])
+def test_a_lockstep_timeout_out_of_range_is_refused_by_name(tmp_path, capsys, value):
+    with pytest.raises(SystemExit) as stopped:
+        mission_config(tmp_path, '--lockstep-timeout', value)
+    assert stopped.value.code == 2
+    assert '--lockstep-timeout' in capsys.readouterr().err
+    assert not (tmp_path / 'run').exists()

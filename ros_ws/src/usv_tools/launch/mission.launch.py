@@ -32,6 +32,7 @@ ARGUMENTS = {
     'bag': ('output/launch/bag', 'bag directory the recorder creates'),
     'storage': ('mcap', 'mcap or sqlite3'),
     'max_steps': ('300', 'step limit of the run'),
+    'lockstep_timeout': ('1.0', 'lockstep: wall seconds to wait for the commands of a step'),
     'fleet': ('false', 'true: one fleet host process for every policy node'),
 }
 
@@ -43,7 +44,7 @@ def _nodes(context):
         mode=value['mode'], rate_factor=float(value['rate_factor']),
         controller=value['controller'], models=value['models'], vessels=value['vessels'],
         bag=value['bag'], storage=value['storage'], max_steps=int(value['max_steps']),
-        fleet=value['fleet'].lower() == 'true')
+        lockstep_timeout=float(value['lockstep_timeout']), fleet=value['fleet'].lower() == 'true')
     return [Node(package=spec.package, executable=spec.executable, name=None,
                  namespace=spec.namespace or None, parameters=[spec.parameters],
                  output='screen')

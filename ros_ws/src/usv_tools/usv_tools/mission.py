@@ -322,6 +322,9 @@ def build_parser():
     parser.add_argument('--models', default='models', help='directory of the TorchScript actors')
     parser.add_argument('--vessels', default='params/vessels.yaml', help='vessel limits YAML')
     parser.add_argument('--max-steps', type=int, default=300, help='step limit of the run')
+    parser.add_argument('--lockstep-timeout', type=float, default=1.0, metavar='S',
+                        help='lockstep: wall seconds to wait for the commands of a step before '
+                             'the missing vessels hold heading and speed (default: %(default)s)')
     parser.add_argument('--fleet', action='store_true',
                         help='host every policy node in one process (usv_policy fleet)')
     parser.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
@@ -347,6 +350,8 @@ def _config(args, parser):
         parser.error('--rate-factor must be a finite number > 0')
     if args.max_steps < 1:
         parser.error('--max-steps must be >= 1')
+    if not 0.001 <= args.lockstep_timeout <= 600.0:
+        parser.error('--lockstep-timeout must be in [0.001, 600] s')
     if args.split_duration <= 0:
         parser.error('--split-duration must be > 0')
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
@@ -367,7 +372,8 @@ def _config(args, parser):
         rate_factor=args.rate_factor, controller=args.controller,
         models=os.path.abspath(args.models), vessels=os.path.abspath(args.vessels),
         bag=os.path.abspath(output / 'bag'), storage=args.storage,
-        split_duration=args.split_duration, max_steps=args.max_steps, fleet=args.fleet)
+        split_duration=args.split_duration, max_steps=args.max_steps,
+        lockstep_timeout=args.lockstep_timeout, fleet=args.fleet)
     return config, formation, output
 
 

@@ -64,6 +64,7 @@ class MissionConfig:
     storage: str = 'mcap'
     split_duration: float = 10.0
     max_steps: int = 300
+    lockstep_timeout: float = 1.0
     fleet: bool = False
 
 
@@ -83,7 +84,8 @@ def graph_nodes(config):
         NodeSpec('simulator', 'usv_sim', 'simulator', parameters={
             'formation': formation, 'vessels': vessels,
             'goal': [float(config.goal[0]), float(config.goal[1])], 'mode': config.mode,
-            'rate_factor': float(config.rate_factor), 'max_steps': int(config.max_steps)}),
+            'rate_factor': float(config.rate_factor), 'max_steps': int(config.max_steps),
+            'lockstep_timeout': float(config.lockstep_timeout)}),
     ]
 
 
