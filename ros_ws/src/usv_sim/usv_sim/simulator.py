@@ -47,6 +47,8 @@ from usv_sim import graph
 from usv_sim.latency import LatencyHistogram
 
 MODES = ('lockstep', 'realtime')
+# Wall seconds; the mission runner checks its --lockstep-timeout against the same range.
+LOCKSTEP_TIMEOUT_RANGE = (0.001, 600.0)
 # How often the lockstep wait and the realtime start are checked (wall s).
 _TICK = 0.02
 
@@ -93,7 +95,7 @@ class SimulatorNode(Node):
                 float_range=(0.01, 1000.0))
         declare('lockstep_timeout', 1.0, 'Lockstep: wall seconds to wait for the commands of '
                 'a step before the missing vessels hold heading and speed.',
-                check=graph.positive, float_range=(0.001, 600.0))
+                check=graph.positive, float_range=LOCKSTEP_TIMEOUT_RANGE)
         declare('sync_timeout', 30.0, "Wall seconds to wait for a vessel's first command "
                 '(at the start and after a spawn) before it counts as missing.',
                 check=graph.positive, float_range=(0.001, 3600.0))

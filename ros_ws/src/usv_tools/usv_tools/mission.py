@@ -341,6 +341,7 @@ def _config(args, parser):
     from usv_formation.formation import CORNER_GOALS
     from usv_formation.formation import FormationError
     from usv_formation.formation import load_formation
+    from usv_sim.simulator import LOCKSTEP_TIMEOUT_RANGE
 
     try:
         formation = load_formation(args.formation)
@@ -350,8 +351,9 @@ def _config(args, parser):
         parser.error('--rate-factor must be a finite number > 0')
     if args.max_steps < 1:
         parser.error('--max-steps must be >= 1')
-    if not 0.001 <= args.lockstep_timeout <= 600.0:
-        parser.error('--lockstep-timeout must be in [0.001, 600] s')
+    low, high = LOCKSTEP_TIMEOUT_RANGE
+    if not low <= args.lockstep_timeout <= high:
+        parser.error(f'--lockstep-timeout must be in [{low:g}, {high:g}] s')
     if args.split_duration <= 0:
         parser.error('--split-duration must be > 0')
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
