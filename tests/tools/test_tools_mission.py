@@ -87,7 +87,7 @@ def test_ctrl_c_leaves_no_process_and_a_closed_bag(processes, tmp_path, ros_doma
 
 
 def mission_config(tmp_path, *extra):
-    """``(config, parser)`` of a classical case1 mission with ``extra`` arguments."""
+    """Return the MissionConfig of a classical case1 mission with ``extra`` arguments."""
     from usv_tools import mission
 
     parser = mission.build_parser()
