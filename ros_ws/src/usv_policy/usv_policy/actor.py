@@ -36,6 +36,22 @@ class ActorMetadataError(ValueError):
     """A model file whose metadata does not match what it would be fed."""
 
 
+def flatten_batch(obs: torch.Tensor) -> torch.Tensor:
+    """Return observations ``(..., D)`` as one batch ``(B, D)``.
+
+    The linear layers then see 2-D input: on ``(K, F, D)`` each layer would add two
+    reshapes to an autograd graph, where a chain-tuning rollout runs 1080 layers per batch.
+    """
+    return obs.reshape(-1, obs.shape[-1])
+
+
+def unflatten_batch(output: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
+    """Return the ``(B, A)`` output of :func:`flatten_batch`'s batch in ``obs``'s leading shape."""
+    shape = list(obs.shape[:-1])
+    shape.append(output.shape[-1])
+    return output.reshape(shape)
+
+
 class ExportedActor(nn.Module):
     """Raw observation ``(D,)`` or ``(B, D)`` -> physical action, as shipped in TorchScript.
 
@@ -74,7 +90,8 @@ class ExportedActor(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """Map raw observations to physical actions (same leading shape)."""
-        action = torch.tanh(self.net(obs * self.obs_scale)) * self.action_bound
+        action = unflatten_batch(
+            torch.tanh(self.net(flatten_batch(obs * self.obs_scale))) * self.action_bound, obs)
         if self.feedforward_index < 0:
             return action
         bound = self.action_bound[-1]
@@ -113,7 +130,8 @@ class PlanPredictor(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """Raw observations ``(..., D)`` -> predicted turn commands ``(..., horizon)``, rad/s."""
-        return torch.tanh(self.net(obs * self.obs_scale)) * self.bound
+        return unflatten_batch(
+            torch.tanh(self.net(flatten_batch(obs * self.obs_scale))) * self.bound, obs)
 
 
 class PlanningActor(nn.Module):

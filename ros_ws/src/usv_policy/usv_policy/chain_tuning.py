@@ -296,14 +296,26 @@ def wrap_angle(angle):
 
 def step(state, accel, turn_rate, bounds, sample_time):
     """:func:`usv_formation.kinematics.step` (eq. 1) in torch, ``bounds`` as tensors."""
+    fields = state_fields(state)
     accel = torch.clamp(accel, -bounds.accel_max, bounds.accel_max)
     turn_rate = torch.clamp(turn_rate, -bounds.turn_rate_max, bounds.turn_rate_max)
-    speed = torch.clamp(state[..., kinematics.SPEED] + accel * sample_time, bounds.speed_min,
-                        bounds.speed_max)
-    heading = wrap_angle(state[..., kinematics.HEADING] + turn_rate * sample_time)
-    return torch.stack([state[..., kinematics.X] + speed * sample_time * torch.cos(heading),
-                        state[..., kinematics.Y] + speed * sample_time * torch.sin(heading),
+    speed = torch.clamp(fields.speed + accel * sample_time, bounds.speed_min, bounds.speed_max)
+    heading = wrap_angle(fields.heading + turn_rate * sample_time)
+    return torch.stack([fields.x + speed * sample_time * torch.cos(heading),
+                        fields.y + speed * sample_time * torch.sin(heading),
                         speed, heading], dim=-1)
+
+
+def state_fields(state):
+    """Return ``state`` ``(..., 4)``'s x, y, speed and heading, each ``(...)``, by name.
+
+    One ``unbind``: four index ops would be four nodes of an autograd graph at every
+    sample, each with its own backward.
+    """
+    fields = state.unbind(-1)
+    return types.SimpleNamespace(**{name: fields[index] for name, index in (
+        ('x', kinematics.X), ('y', kinematics.Y), ('speed', kinematics.SPEED),
+        ('heading', kinematics.HEADING))})
 
 
 def scale_gradient(value, scale):
@@ -315,9 +327,14 @@ def scale_gradient(value, scale):
 
 def follower_errors(state_n, state_m, side, distance_req, angle_req):
     """:func:`usv_formation.mdp.follower_errors` in torch: ``(distance_error, angle_error)``."""
-    dx = state_n[..., kinematics.X] - state_m[..., kinematics.X]
-    dy = state_n[..., kinematics.Y] - state_m[..., kinematics.Y]
-    angle = wrap_angle(side * (torch.atan2(dy, dx) - state_m[..., kinematics.HEADING]))
+    return field_errors(state_fields(state_n), state_fields(state_m), side, distance_req,
+                        angle_req)
+
+
+def field_errors(n, m, side, distance_req, angle_req):
+    """:func:`follower_errors` of the :func:`state_fields` ``n`` and ``m`` of two states."""
+    dx, dy = n.x - m.x, n.y - m.y
+    angle = wrap_angle(side * (torch.atan2(dy, dx) - m.heading))
     return torch.hypot(dx, dy) - distance_req, wrap_angle(angle - angle_req)
 
 
@@ -334,37 +351,37 @@ def follower_observation(state_n, state_m, side, distance_req, angle_req, format
     ``leader_plan`` ``(..., PLAN_HORIZON)`` broadcasts against the followers.
     """
     layout = mdp.follower_layout(layout)
-    distance_error, angle_error = follower_errors(state_n, state_m, side, distance_req,
-                                                  angle_req)
-    speed_n, heading_n = state_n[..., kinematics.SPEED], state_n[..., kinematics.HEADING]
-    speed_m, heading_m = state_m[..., kinematics.SPEED], state_m[..., kinematics.HEADING]
+    n, m = state_fields(state_n), state_fields(state_m)
+    distance_error, angle_error = field_errors(n, m, side, distance_req, angle_req)
     columns = [distance_error / distance_req, angle_error,
-               (speed_n - formation_speed) / formation_speed]
+               (n.speed - formation_speed) / formation_speed]
     if layout.name == 'paper':
-        columns += [heading_n, (speed_m - formation_speed) / formation_speed, heading_m]
+        columns += [n.heading, (m.speed - formation_speed) / formation_speed, m.heading]
     else:
-        bearing = heading_m + side * angle_req
-        offset_x = state_m[..., kinematics.X] + distance_req * torch.cos(bearing) \
-            - state_n[..., kinematics.X]
-        offset_y = state_m[..., kinematics.Y] + distance_req * torch.sin(bearing) \
-            - state_n[..., kinematics.Y]
-        cos_n, sin_n = torch.cos(heading_n), torch.sin(heading_n)
-        columns += [wrap_angle(heading_n - heading_m),
-                    (speed_m - formation_speed) / formation_speed,
+        bearing = m.heading + side * angle_req
+        offset_x = m.x + distance_req * torch.cos(bearing) - n.x
+        offset_y = m.y + distance_req * torch.sin(bearing) - n.y
+        cos_n, sin_n = torch.cos(n.heading), torch.sin(n.heading)
+        columns += [wrap_angle(n.heading - m.heading),
+                    (m.speed - formation_speed) / formation_speed,
                     (cos_n * offset_x + sin_n * offset_y) / distance_req,
                     (-sin_n * offset_x + cos_n * offset_y) / distance_req]
     if layout.uses_previous:
-        columns.append(wrap_angle(heading_m - state_m_previous[..., kinematics.HEADING])
+        columns.append(wrap_angle(m.heading - state_m_previous[..., kinematics.HEADING])
                        / sample_time)
+    # Fields in blocks ``(..., width)``, a plan one block: each column of a plan apart would
+    # be an op of its own forward and backward at every sample of a rollout.
+    blocks = [torch.stack(torch.broadcast_tensors(*columns), dim=-1)]
     if layout.plan_horizon:
-        plan = leader_plan.to(distance_error.dtype)
-        columns += list(plan.expand(*distance_error.shape, plan.shape[-1]).unbind(-1))
+        blocks.append(leader_plan.to(distance_error.dtype))
     if layout.observes_slot:
-        columns += [torch.as_tensor(distance_req, dtype=distance_error.dtype),
-                    torch.as_tensor(angle_req, dtype=distance_error.dtype)]
+        blocks.append(torch.stack(torch.broadcast_tensors(
+            torch.as_tensor(distance_req, dtype=distance_error.dtype),
+            torch.as_tensor(angle_req, dtype=distance_error.dtype)), dim=-1))
     if layout.followed_plan_horizon:
-        columns += list(followed_own_plan.to(distance_error.dtype).unbind(-1))
-    return torch.stack(torch.broadcast_tensors(*columns), dim=-1)
+        blocks.append(followed_own_plan.to(distance_error.dtype))
+    shape = blocks[0].shape[:-1]
+    return torch.cat([block.expand(*shape, block.shape[-1]) for block in blocks], dim=-1)
 
 
 # Input gains of a widened actor's slot fields: metres and radians to order one, where the
