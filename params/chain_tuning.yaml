@@ -57,11 +57,11 @@ separation_m: 12.0         # > 0: penalise vessel pairs closer than this, m (0: 
 separation_weight: 1.0     # ... weight of that penalty
 
 # Optimiser
-iterations: 1800           # session 18: 2400 with the followed vessel's plan (0.60 s each on
-                           # the AMD EPYC) would take make train past its 30 min
-lr: 3.0e-4                 # Adam, cosine decay to 0; session 21: 1e-4 gave 60/51/108 and
-                           # 61/50/108 (seeds 3, 1; untuned/held-out/fresh), 3e-4 61/52/110
-                           # on both, lower mean errors seed for seed (models/TRAINING.md)
+iterations: 1200           # session 42: 1200 at lr 4.5e-4 put 431 and 432 followers inside
+                           # past the corners on seeds 3 and 1, 3 and 3 in feasible slots
+                           # outside, as 1800 at 3e-4 (430/432, 3/3) in two thirds of the time
+lr: 4.5e-4                 # Adam, cosine decay to 0 (session 41: 1200 at 3e-4, 429/429, 6/6);
+                           # session 21: 3e-4 over 1e-4 (models/TRAINING.md)
 grad_clip: 1.0
 state_grad_clip: 1.0       # clip each rollout's state gradient to this norm at every sample (0: off)
 chain_gradient_scale: 1.0  # factor on the gradient into the vessel a follower follows (0: each
