@@ -85,13 +85,18 @@ def measure(config, models, tiny, repeats):
             leader_ease_out_s=leader.ease_out_s)
         batches.append((os.path.basename(path), rollout, chain_tuning.draw_episodes(env)))
     times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
+    for repeat in range(repeats):
+        elapsed = 0.0
         for name, rollout, batch in batches:
+            start = time.perf_counter()
             loss = chain_tuning.batch_loss(rollout, batch, config)[0] + rollout.plan_loss()
-            nodes[name] = graph_nodes(loss)
+            elapsed += time.perf_counter() - start
+            if repeat == 0:
+                nodes[name] = graph_nodes(loss)
+            start = time.perf_counter()
             loss.backward()
-        times.append((time.perf_counter() - start) / len(batches))
+            elapsed += time.perf_counter() - start
+        times.append(elapsed / len(batches))
         for parameter in parameters:
             parameter.grad = None
     return {'batch_s': statistics.median(times), 'nodes': nodes}
