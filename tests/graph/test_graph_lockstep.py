@@ -1,5 +1,7 @@
 """(a) case1 in lockstep, one process per vessel, equals the offline evaluator to 1e-6 m."""
 
+import time
+
 from graph_harness import evaluator_states
 from graph_harness import have_models
 import numpy as np
@@ -56,3 +58,33 @@ def test_case1_with_the_fleet_host_equals_the_offline_evaluator(launch, watch):
         readers = [info.node_name for info in watcher.node.get_subscriptions_info_by_topic(topic)]
         assert readers.count('fleet') == 1, (topic, readers)
         assert not {'leader', 'follower'} & set(readers), (topic, readers)
+
+
+def test_a_held_simulator_waits_at_step_0_until_sim_start(launch, watch, ros_harness):
+    """hold:=true: all step-0 commands arrive, yet step 1 comes only after /sim/start."""
+    from graph_harness import call
+    from std_srvs.srv import Trigger
+
+    graph = launch('case1', GOAL, sim_params={'hold': True})
+    ids = graph.formation.ids
+    watcher = watch(ids)
+    for vid in ids:
+        watcher.watch_commands(vid)
+    graph.start_policies()
+    watcher.spin_until(lambda: all(0 in watcher.commands[v] for v in ids), graph)
+    # Not held, the simulator would advance on the last of these commands at once.
+    observed_until = time.monotonic() + 1.0
+    watcher.spin_until(lambda: time.monotonic() > observed_until, graph)
+    assert watcher.step == 0
+    assert not any(1 in watcher.states[v] for v in ids)
+
+    response = call(ros_harness, watcher.node, Trigger, '/sim/start', Trigger.Request())
+    assert (response.success, response.message) == (True, 'started')
+    watcher.spin_until(lambda: watcher.done, graph)
+    assert watcher.sim_status.reason == 'goal'
+    steps = watcher.step
+    assert steps == len(evaluator_states(graph.formation, GOAL, 'classical')) - 1
+    for counters in watcher.sim_status.vessels:
+        assert (counters.commands, counters.missing) == (steps, 0)
+    again = call(ros_harness, watcher.node, Trigger, '/sim/start', Trigger.Request())
+    assert (again.success, again.message) == (True, f'already running (step {steps})')

@@ -115,6 +115,24 @@ def test_recorder_sigkill_keeps_the_closed_files(processes, tmp_path, storage):
 
 
 @pytest.mark.ros
+def test_recorder_logs_each_change_of_its_matched_publishers(processes, tmp_path):
+    """The lines that tell a mission runner what the bag gets: matched, then gone."""
+    from usv_tools.recorder import matched_publishers
+
+    recorder = start_recorder(processes, tmp_path / 'bag', 'mcap', '-p', 'all:=true')
+    publisher = processes.start([sys.executable, HERE / 'burst_publisher.py', 1, 5])
+    recorder.wait_for_line(r'\]: /usv0/cmd: 1 matched publisher\(s\)$')
+    publisher.wait_for_line('published')
+    assert matched_publishers(recorder.stderr)['/usv0/state'] == 1, recorder.describe()
+    publisher.popen.send_signal(signal.SIGINT)
+    assert publisher.wait() == 0
+    recorder.wait_for_line(r'\]: /usv0/cmd: 0 matched publisher\(s\)$')
+    recorder.wait_for_line(r'\]: /usv0/state: 0 matched publisher\(s\)$')
+    counts = matched_publishers(recorder.stderr)
+    assert (counts['/usv0/state'], counts['/usv0/cmd']) == (0, 0), recorder.describe()
+
+
+@pytest.mark.ros
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
 def test_recorder_keeps_every_message_of_a_graph_run(processes, ros_harness, ros_domain,
                                                      tmp_path, storage):

@@ -16,6 +16,7 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rosidl_runtime_py</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>usv_formation_msgs</exec_depend>
   <exec_depend>usv_formation</exec_depend>
   <exec_depend>usv_sim</exec_depend>

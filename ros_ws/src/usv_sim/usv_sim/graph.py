@@ -12,6 +12,7 @@ from pathlib import Path
 import re
 import signal
 import sys
+import time
 
 from builtin_interfaces.msg import Time
 import numpy as np
@@ -22,6 +23,7 @@ from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.clock import Clock
 from rclpy.clock import ClockType
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.executors import SingleThreadedExecutor
@@ -80,6 +82,7 @@ SET_SLOT_SERVICE = '/formation/set_slot'
 SET_FORMATION_SERVICE = '/formation/set_formation'
 SPAWN_SERVICE = '/sim/spawn'
 REMOVE_SERVICE = '/sim/remove'
+START_SERVICE = '/sim/start'
 
 ROLE_CODES = {LEADER: FormationAssignment.ROLE_LEADER,
               LEFT_ROLE: FormationAssignment.ROLE_LEFT,
@@ -382,6 +385,28 @@ def pin_threads_to_one_cpu():
             pass
 
 
+# Fast DDS repairs a lost sample when its writer's next heartbeat (every 3 s) reveals the gap.
+DELIVERY_GRACE_S = 3.5
+
+
+def wait_for_delivery(nodes, grace=DELIVERY_GRACE_S):
+    """Wait until every matched reliable reader has every sample of the nodes' publishers.
+
+    A node that stops right after its last publish (the simulator's final states, a policy
+    node's last command) would otherwise take the repair of a sample lost on the way with
+    it, and a recorder would miss that sample. Waits ``grace`` seconds at most in all;
+    return the topics whose samples were not all acknowledged by then.
+    """
+    deadline = time.monotonic() + grace
+    unacknowledged = []
+    for node in nodes:
+        for publisher in node.publishers:
+            remaining = max(0.0, deadline - time.monotonic())
+            if not publisher.wait_for_all_acked(Duration(seconds=remaining)):
+                unacknowledged.append(publisher.topic_name)
+    return unacknowledged
+
+
 def run_node(make_nodes, args=None):
     """Run the node(s) built by ``make_nodes()`` on one executor: the Jazzy shutdown pattern.
 
@@ -391,7 +416,8 @@ def run_node(make_nodes, args=None):
     down at once, so a callback that is running fails on its next publish, and the
     EventsExecutor logs that as a fatal error with its stack.) A ParameterError at start is
     one line on stderr and exit code 1. The first node may carry a ``finished`` future (its
-    result is the exit code) to end the spin itself.
+    result is the exit code) to end the spin itself. Before the nodes are destroyed, their
+    reliable samples get :func:`wait_for_delivery`.
     """
     signals = []
     for signum in (signal.SIGINT, signal.SIGTERM):
@@ -425,6 +451,10 @@ def run_node(make_nodes, args=None):
         # else an EventsExecutor holds them until its garbage collection, after the shutdown.
         if executor is not None:
             executor.shutdown()
+        unacknowledged = wait_for_delivery(nodes)
+        if unacknowledged:
+            nodes[0].get_logger().warning(
+                f'stopping with samples not acknowledged by every reader on {unacknowledged}')
         pin_threads_to_one_cpu()
         for node in nodes:
             node.destroy_node()

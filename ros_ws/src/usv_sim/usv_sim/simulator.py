@@ -19,7 +19,9 @@ republished state again) is dropped silently; other commands for another step or
 non-finite action are refused and counted, never integrated. The run ends when the leader
 is within ``goal_tolerance`` of the goal or after ``max_steps``; the node then logs a
 summary, publishes a last ``/sim/status`` with ``done`` set, and stays up until it is shut
-down.
+down. With ``hold:=true`` the simulator publishes (and republishes) step 0 but neither
+advances nor counts a timeout until ``/sim/start`` (std_srvs/Trigger) is called: the
+mission runner holds it so until its recorder has matched every publisher of the graph.
 """
 
 import math
@@ -30,6 +32,7 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
+from std_srvs.srv import Trigger
 from usv_formation import kinematics
 from usv_formation import mdp
 from usv_formation.angles import wrap_angle
@@ -111,6 +114,8 @@ class SimulatorNode(Node):
         declare('spawn_clearance', 10.0, 'A vessel spawned at its slot is moved outwards '
                 'until it is at least this far (m) from every other vessel.',
                 check=graph.positive, float_range=(0.0, 1000.0))
+        self.held = declare('hold', False, 'Start held at step 0 until /sim/start is called '
+                            '(std_srvs/Trigger).', read_only=True)
         graph.declare_executor(declare)
         params.check_all()
         self.params = params
@@ -149,6 +154,7 @@ class SimulatorNode(Node):
                                  graph.LATCHED_QOS)
         self.create_service(SpawnVessel, graph.SPAWN_SERVICE, self._on_spawn)
         self.create_service(RemoveVessel, graph.REMOVE_SERVICE, self._on_remove)
+        self.create_service(Trigger, graph.START_SERVICE, self._on_start)
         if formation is not None:
             for spec, state in zip(formation.vessels, formation.initial_state()):
                 self._add_vessel(spec.id, spec.role, state)
@@ -260,6 +266,18 @@ class SimulatorNode(Node):
         return '', graph.free_slot(followed.state, side, assignment.distance, assignment.angle,
                                    others, self.params.values['spawn_clearance'])
 
+    def _on_start(self, _request, response):
+        response.success = True
+        if not self.held:
+            response.message = f'already running (step {self.step})'
+            return response
+        self.held = False
+        self._step_started = time.monotonic()
+        response.message = 'started'
+        self.get_logger().info('started by /sim/start')
+        self._maybe_advance()
+        return response
+
     def _on_remove(self, request, response):
         vessel = self.vessels.get(request.id)
         if vessel is None or not vessel.active:
@@ -307,7 +325,7 @@ class SimulatorNode(Node):
 
     def _maybe_advance(self):
         active = self._active()
-        if (self.mode == 'lockstep' and not self.done and active
+        if (self.mode == 'lockstep' and not self.done and not self.held and active
                 and all(v.pending is not None for v in active)):
             self._advance()
 
@@ -317,6 +335,14 @@ class SimulatorNode(Node):
         now = time.monotonic()
         active = self._active()
         missing = [v for v in active if v.pending is None]
+        if not self.held and self._timed_out(now, active, missing):
+            return
+        if missing and not self._realtime_timer and (
+                now - self._last_publish > self.params.values['resend_period']):
+            self._publish_step(resend=True)
+
+    def _timed_out(self, now, active, missing):
+        """Start realtime sampling or end a lockstep wait when due; True if a step advanced."""
         if not self._started:
             if (all(v.synced for v in active) and active) or (
                     now - self._step_started > self.params.values['sync_timeout']):
@@ -329,10 +355,8 @@ class SimulatorNode(Node):
             if now - self._step_started > timeout:
                 self._log_missing(missing, 'timed out')
                 self._advance()
-                return
-        if missing and not self._realtime_timer and (
-                now - self._last_publish > self.params.values['resend_period']):
-            self._publish_step(resend=True)
+                return True
+        return False
 
     def _start_realtime_timer(self):
         if self._realtime_timer is not None:

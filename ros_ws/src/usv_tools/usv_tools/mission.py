@@ -7,16 +7,17 @@ Run one formation mission end to end: graph, recording, analysis, in one command
     ros2 run usv_tools mission --formation params/formations/case1.yaml --goal 50,50 \
         --mode realtime --rate-factor 1.0 --controller classical --fleet --output output/r1
 
-Starts, each in its own process group and all on one ROS domain: the recorder
-(``usv_tools recorder``, every topic), the formation manager and the simulator, waits until
-the recorder subscribes to the graph's topics, then starts one policy process per vessel (or
-the fleet host). It prints progress from ``/formation/status`` and ``/sim/status`` until the
-simulator's final ``/sim/status`` (``done``), stops the policies, the manager and the
-simulator (SIGINT, then SIGKILL after a grace period), then the recorder (which closes the
-bag), runs the analyzer and prints the metrics table and where the bag, JSON and plots are.
-Ctrl-C (SIGINT) or SIGTERM at any moment stops every process it started, the recorder last,
-and leaves a closed bag. The node table is :mod:`usv_tools.mission_graph`, shared with
-``launch/mission.launch.py``.
+Starts, each in its own process group and all on one ROS domain: the recorder (``usv_tools
+recorder``, every topic), the formation manager and the simulator (held at step 0), waits until the
+recorder subscribes to the graph's topics, starts one policy process per vessel (or the fleet
+host), waits until the recorder has matched every publisher of those topics (each policy's command
+writer among them), then starts the simulator (``/sim/start``). It prints progress from
+``/formation/status`` and ``/sim/status`` until the simulator's final ``/sim/status`` (``done``),
+stops the policies, the manager and the simulator (SIGINT, then SIGKILL after a grace period), then
+the recorder (which closes the bag), runs the analyzer and prints the metrics table and where the
+bag, JSON and plots are. Ctrl-C (SIGINT) or SIGTERM at any moment stops every process it started,
+the recorder last, and leaves a closed bag. The node table is :mod:`usv_tools.mission_graph`,
+shared with ``launch/mission.launch.py``.
 
 The ROS domain is ``--domain-id`` or else one leased (fcntl lock in /tmp/usv-ros-domains, the
 same leases the test suite takes) for the mission's lifetime; ROS_AUTOMATIC_DISCOVERY_RANGE
@@ -100,10 +101,13 @@ class Child:
             time.sleep(0.05)
         return False
 
-    def log_tail(self, lines=15):
+    def log_text(self):
         with contextlib.suppress(OSError):
-            return '\n'.join(self.log_path.read_text(errors='replace').splitlines()[-lines:])
+            return self.log_path.read_text(errors='replace')
         return ''
+
+    def log_tail(self, lines=15):
+        return '\n'.join(self.log_text().splitlines()[-lines:])
 
 
 def stop_children(children, grace):
@@ -159,9 +163,9 @@ class Monitor:
             self.node.create_publisher(VesselCommand, graph.command_topic(v),
                                        graph.COMMAND_PUBLISHER_QOS)
             for v in vessel_ids]
+        self._command_topics = [graph.command_topic(v) for v in vessel_ids]
         self.recorded_topics = (
-            [graph.state_topic(v) for v in vessel_ids]
-            + [graph.command_topic(v) for v in vessel_ids]
+            [graph.state_topic(v) for v in vessel_ids] + self._command_topics
             + [graph.ROSTER_TOPIC, graph.SIM_STATUS_TOPIC, graph.CLOCK_TOPIC,
                graph.FORMATION_STATUS_TOPIC])
 
@@ -184,6 +188,40 @@ class Monitor:
         return [t for t in self.recorded_topics
                 if not any(i.node_name == 'recorder'
                            for i in self.node.get_subscriptions_info_by_topic(t))]
+
+    def not_yet_matched(self, matched):
+        """Return the recorded topics with a publisher the recorder has not matched yet.
+
+        ``matched``: the recorder's matched-publisher counts. A command topic counts only once
+        its policy node's writer is there beside the runner's own placeholder.
+        """
+        unmatched = []
+        for topic in self.recorded_topics:
+            publishers = self.node.get_publishers_info_by_topic(topic)
+            wanted = 2 if topic in self._command_topics else 1
+            if len(publishers) < wanted or matched.get(topic, 0) < len(publishers):
+                unmatched.append(topic)
+        return unmatched
+
+    def start_simulator(self, timeout):
+        """Call ``/sim/start``; MissionError if it does not answer within timeout seconds."""
+        from std_srvs.srv import Trigger
+        from usv_sim import graph
+
+        client = self.node.create_client(Trigger, graph.START_SERVICE)
+        deadline = time.monotonic() + timeout
+        try:
+            while not client.service_is_ready():
+                if time.monotonic() > deadline:
+                    raise MissionError(f'{graph.START_SERVICE} is not served')
+                self.spin(0.05)
+            future = client.call_async(Trigger.Request())
+            while not future.done():
+                if time.monotonic() > deadline:
+                    raise MissionError(f'{graph.START_SERVICE} did not answer')
+                self.spin(0.05)
+        finally:
+            self.node.destroy_client(client)
 
     def progress(self):
         """Return one progress line from the latest statuses (a SimStatus has arrived)."""
@@ -246,6 +284,7 @@ class Mission:
     def run(self):
         """Run until the simulator's end marker; raise Interrupted or MissionError."""
         from usv_formation.formation import load_formation
+        from usv_tools.recorder import matched_publishers
 
         vessel_ids = load_formation(self.config.formation).ids
         self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -253,7 +292,7 @@ class Mission:
         self.recorder = Child(recorder_node(self.config), self.log_dir, self.env)
         self.say(f'ROS_DOMAIN_ID={self.domain_id}; logs in {self.log_dir}')
         self.monitor = Monitor(self.domain_id, vessel_ids)
-        for spec in graph_nodes(self.config):
+        for spec in graph_nodes(self.config, hold=True):
             self._start(spec)
         deadline = time.monotonic() + READY_TIMEOUT_S
         while missing := self.monitor.not_yet_recorded():
@@ -267,6 +306,18 @@ class Mission:
                  f'{self.config.controller})')
         for spec in policy_nodes(self.config):
             self._start(spec)
+        policies_started = time.monotonic()
+        deadline = policies_started + READY_TIMEOUT_S
+        while unmatched := self.monitor.not_yet_matched(
+                matched_publishers(self.recorder.log_text())):
+            self._check()
+            if time.monotonic() > deadline:
+                raise MissionError(f'the recorder did not match every publisher of {unmatched} '
+                                   f'within {READY_TIMEOUT_S:g} s (log {self.recorder.log_path})')
+            self.monitor.spin(0.1)
+        self.monitor.start_simulator(READY_TIMEOUT_S)
+        self.say(f'recorder matched every publisher after '
+                 f'{time.monotonic() - policies_started:.1f} s; simulator started')
         printed, printed_step = 0.0, None
         while True:
             self._check()

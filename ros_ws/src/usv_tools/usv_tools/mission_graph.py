@@ -75,8 +75,11 @@ def recorder_node(config):
         'split_duration': float(config.split_duration)})
 
 
-def graph_nodes(config):
-    """Return manager and simulator: what the recorder must see before a vessel moves."""
+def graph_nodes(config, hold=False):
+    """Return manager and simulator: what the recorder must see before a vessel moves.
+
+    ``hold``: the simulator waits at step 0 for ``/sim/start`` (the mission runner's gate).
+    """
     formation = os.path.abspath(config.formation)
     vessels = os.path.abspath(config.vessels)
     return [
@@ -85,7 +88,7 @@ def graph_nodes(config):
             'formation': formation, 'vessels': vessels,
             'goal': [float(config.goal[0]), float(config.goal[1])], 'mode': config.mode,
             'rate_factor': float(config.rate_factor), 'max_steps': int(config.max_steps),
-            'lockstep_timeout': float(config.lockstep_timeout)}),
+            'lockstep_timeout': float(config.lockstep_timeout), 'hold': hold}),
     ]
 
 

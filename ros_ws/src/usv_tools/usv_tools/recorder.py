@@ -14,12 +14,18 @@ publisher appears on the graph, which is polled, so ``all:=true`` picks up the t
 vessels that join later. When every publisher of a topic is TRANSIENT_LOCAL (latched) the
 subscription is too, and gets the last messages published before the recorder started.
 
+The recorder logs the number of publishers each subscription has matched whenever it changes
+(``<topic>: <n> matched publisher(s)``; :func:`matched_publishers` reads them back): a node
+that sees a topic's publishers on the graph has not necessarily been matched to the recorder
+yet, and whoever starts a run after the recorder can wait for these lines.
+
 SIGINT or SIGTERM: the node stops taking new work, drains what DDS has already delivered,
 writes everything queued and closes the bag (metadata.yaml names every file). See
 usv_tools.bag_writer for what a SIGKILL loses.
 """
 
 from datetime import datetime
+import re
 import signal
 import sys
 import threading
@@ -48,6 +54,13 @@ from usv_tools.node_parameters import ParameterError
 # After a stop signal, keep taking delivered messages until none arrived for this long.
 DRAIN_QUIET_S = 0.3
 DRAIN_LIMIT_S = 5.0
+MATCHED_LOG = '{topic}: {count} matched publisher(s)'
+_MATCHED_LINE = re.compile(r'\]: (\S+): (\d+) matched publisher\(s\)$', re.MULTILINE)
+
+
+def matched_publishers(log_text):
+    """Return ``{topic: count}`` from the newest matched-publisher lines of a recorder log."""
+    return {topic: int(count) for topic, count in _MATCHED_LINE.findall(log_text)}
 
 
 def subscription_qos(publisher_profiles, depth):
@@ -108,6 +121,7 @@ class RecorderNode(Node):
         self.output = output
         self.types = BagTypestore()
         self.subscriptions_by_topic = {}
+        self.matched = {}
         self.skipped = set()
         self.received = 0
         self.get_logger().info(
@@ -127,6 +141,11 @@ class RecorderNode(Node):
             if not publishers:
                 continue  # only subscribers so far: the type is known, the QoS is not
             self._subscribe(topic, types, publishers)
+        for topic, subscription in self.subscriptions_by_topic.items():
+            count = subscription.get_publisher_count()
+            if count != self.matched.get(topic):
+                self.matched[topic] = count
+                self.get_logger().info(MATCHED_LOG.format(topic=topic, count=count))
 
     def _subscribe(self, topic, types, publishers):
         if len(types) != 1:
