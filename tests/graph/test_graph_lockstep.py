@@ -64,19 +64,28 @@ def test_a_held_simulator_waits_at_step_0_until_sim_start(launch, watch, ros_har
     """hold:=true: all step-0 commands arrive, yet step 1 comes only after /sim/start."""
     from graph_harness import call
     from std_srvs.srv import Trigger
+    from usv_formation_msgs.msg import VesselCommand
+    from usv_sim.graph import COMMAND_PUBLISHER_QOS
 
     graph = launch('case1', GOAL, sim_params={'hold': True})
     ids = graph.formation.ids
     watcher = watch(ids)
+    answered = set()
     for vid in ids:
-        watcher.watch_commands(vid)
+        # Transient local, as the policy nodes publish: a held simulator that has every
+        # answer republishes nothing, so an answer sent before this reader matched is not sent
+        # again.
+        watcher.node.create_subscription(
+            VesselCommand, f'/{vid}/cmd', lambda msg, v=vid: answered.add((v, msg.step)),
+            COMMAND_PUBLISHER_QOS)
     graph.start_policies()
-    watcher.spin_until(lambda: all(0 in watcher.commands[v] for v in ids), graph)
+    watcher.spin_until(lambda: all((v, 0) in answered for v in ids), graph)
     # Not held, the simulator would advance on the last of these commands at once.
     observed_until = time.monotonic() + 1.0
     watcher.spin_until(lambda: time.monotonic() > observed_until, graph)
     assert watcher.step == 0
     assert not any(1 in watcher.states[v] for v in ids)
+    assert {step for _, step in answered} == {0}
 
     response = call(ros_harness, watcher.node, Trigger, '/sim/start', Trigger.Request())
     assert (response.success, response.message) == (True, 'started')
