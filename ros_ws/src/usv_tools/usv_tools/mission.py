@@ -93,9 +93,8 @@ class Child:
         """Wait until text is in the log or the process ended; return whether it is."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            with contextlib.suppress(OSError):
-                if text in self.log_path.read_text(errors='replace'):
-                    return True
+            if text in self.log_text():
+                return True
             if not self.running:
                 return False
             time.sleep(0.05)
