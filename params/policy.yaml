@@ -7,4 +7,5 @@
     vessels: params/vessels.yaml
     stale_after: 1                 # samples a followed state may lag before the safe command
     pair_timeout: 0.25             # wall s to wait for the followed state of a step
+    first_state_timeout: 10.0      # before the first command: wall s more for the first one
     executor: events               # events | single; a fleet host's nodes run on its executor

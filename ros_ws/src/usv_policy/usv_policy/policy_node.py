@@ -35,7 +35,9 @@ command carries none: behind the leader, and at the first step, as the offline e
 does (``rollout.followed_own_plan``).
 
 Degraded inputs: when the followed state of step ``k`` (or the plan) has not come
-``pair_timeout`` wall seconds after the own state, the newest one is used if it is at most
+``pair_timeout`` wall seconds after the own state (before the node's first command, while no
+state of the followed vessel has come at all, ``first_state_timeout`` more: the subscription to
+it may match later than the own one), the newest one is used if it is at most
 ``stale_after`` samples old (a plan may lack at most that many entries, its last one held);
 otherwise, or when a state is not finite, the node sends the safe command (turn rate 0,
 acceleration towards the formation speed, ``safe_fallback`` set) and logs once until the
@@ -43,6 +45,7 @@ inputs recover.
 """
 
 import math
+import time
 
 import numpy as np
 from rclpy.node import Node
@@ -187,6 +190,9 @@ class PolicyNode(Node):
         declare('pair_timeout', 0.25, 'Wall seconds to wait for the followed state of a step '
                 'after the own state before falling back.', check=graph.positive,
                 float_range=(0.001, 60.0))
+        declare('first_state_timeout', 10.0, 'Before the first command: wall seconds more to '
+                "wait for the followed vessel's first state before falling back.",
+                check=graph.positive, float_range=(0.001, 3600.0))
         declare('goal', Parameter.Type.DOUBLE_ARRAY, 'Leader: goal [x, y] (m) overriding the '
                 "assignment's; unset: the assignment's goal (from /sim/goal).",
                 check=graph.point_or_empty)
@@ -224,6 +230,7 @@ class PolicyNode(Node):
         self._assignment_sub = None
         self._join_requested = False
         self._waiting_for = None
+        self._first_wait_started = None
         self._retry_timer = None
         self._waited = 0
         self._pair_timer = graph.steady_timer(self, values['pair_timeout'], self._on_pair_timeout)
@@ -442,10 +449,20 @@ class PolicyNode(Node):
         return window, None
 
     def _on_pair_timeout(self):
+        if self._awaiting_first_followed_state():
+            return  # the timer fires again after pair_timeout
         self._pair_timer.cancel()
         pending = [step for step in self.own if step > self.answered]
         if pending:
             self._answer(max(pending), timed_out=True)
+
+    def _awaiting_first_followed_state(self):
+        if self.commands_sent or self.followed or not self.follow_id:
+            return False
+        now = time.monotonic()
+        if self._first_wait_started is None:
+            self._first_wait_started = now
+        return now - self._first_wait_started < self.params.values['first_state_timeout']
 
     def _answer(self, step, timed_out=False):
         assignment = self.assignment
