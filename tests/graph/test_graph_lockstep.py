@@ -1,6 +1,5 @@
 """(a) case1 in lockstep, one process per vessel, equals the offline evaluator to 1e-6 m."""
 
-import time
 
 from graph_harness import evaluator_states
 from graph_harness import have_models
@@ -61,29 +60,36 @@ def test_case1_with_the_fleet_host_equals_the_offline_evaluator(launch, watch):
 
 
 def test_a_held_simulator_waits_at_step_0_until_sim_start(launch, watch, ros_harness):
-    """hold:=true: all step-0 commands arrive, yet step 1 comes only after /sim/start."""
+    """hold:=true: all step-0 commands arrive, yet step 1 comes only after /sim/start.
+
+    Meanwhile the states of step 0 go on (a recorder that the state writer matches late must
+    still get one before the start).
+    """
     from graph_harness import call
     from std_srvs.srv import Trigger
     from usv_formation_msgs.msg import VesselCommand
+    from usv_formation_msgs.msg import VesselState
     from usv_sim.graph import COMMAND_PUBLISHER_QOS
+    from usv_sim.graph import STATE_QOS
 
     graph = launch('case1', GOAL, sim_params={'hold': True})
     ids = graph.formation.ids
     watcher = watch(ids)
     answered = set()
     for vid in ids:
-        # Transient local, as the policy nodes publish: a held simulator that has every
-        # answer republishes nothing, so an answer sent before this reader matched is not sent
-        # again.
         watcher.node.create_subscription(
             VesselCommand, f'/{vid}/cmd', lambda msg, v=vid: answered.add((v, msg.step)),
             COMMAND_PUBLISHER_QOS)
+    leader_states = []
+    watcher.node.create_subscription(VesselState, f'/{ids[0]}/state',
+                                     lambda msg: leader_states.append(msg.step), STATE_QOS)
     graph.start_policies()
     watcher.spin_until(lambda: all((v, 0) in answered for v in ids), graph)
     # Not held, the simulator would advance on the last of these commands at once.
-    observed_until = time.monotonic() + 1.0
-    watcher.spin_until(lambda: time.monotonic() > observed_until, graph)
+    states_when_answered = len(leader_states)
+    watcher.spin_until(lambda: len(leader_states) >= states_when_answered + 3, graph)
     assert watcher.step == 0
+    assert set(leader_states) == {0}
     assert not any(1 in watcher.states[v] for v in ids)
     assert {step for _, step in answered} == {0}
 

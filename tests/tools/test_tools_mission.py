@@ -3,6 +3,7 @@
 import json
 from pathlib import Path
 import signal
+import time
 
 from bag_samples import evaluator_run
 import pytest
@@ -112,3 +113,46 @@ def test_a_lockstep_timeout_out_of_range_is_refused_by_name(tmp_path, capsys, va
     assert stopped.value.code == 2
     assert '--lockstep-timeout' in capsys.readouterr().err
     assert not (tmp_path / 'run').exists()
+
+
+@pytest.mark.ros
+def test_the_simulator_waits_for_a_recorded_message_of_every_writer(ros_harness, ros_domain):
+    """A recorder that matched every writer is not enough: each topic needs a recorded message."""
+    from rosgraph_msgs.msg import Clock
+    from usv_formation_msgs.msg import FormationRoster
+    from usv_formation_msgs.msg import FormationStatus
+    from usv_formation_msgs.msg import SimStatus
+    from usv_formation_msgs.msg import VesselCommand
+    from usv_formation_msgs.msg import VesselState
+    from usv_sim import graph
+    from usv_tools.mission import Monitor
+    from usv_tools.recorder import FIRST_MESSAGE_LOG
+    from usv_tools.recorder import MATCHED_LOG
+
+    def recorder_log(matched, with_messages):
+        # The runner's placeholder and the policy's writer on /usv0/cmd, one writer elsewhere.
+        lines = [MATCHED_LOG.format(topic=t, count=2 if t == '/usv0/cmd' else 1) for t in matched]
+        lines += [FIRST_MESSAGE_LOG.format(topic=t) for t in with_messages]
+        return ''.join(f'[INFO] [1.0] [recorder]: {line}\n' for line in lines)
+
+    monitor = Monitor(ros_domain, ['usv0'])
+    try:
+        node = ros_harness.node('graph_writers')
+        for msg_type, topic in ((VesselState, '/usv0/state'), (VesselCommand, '/usv0/cmd'),
+                                (FormationRoster, graph.ROSTER_TOPIC),
+                                (SimStatus, graph.SIM_STATUS_TOPIC), (Clock, graph.CLOCK_TOPIC),
+                                (FormationStatus, graph.FORMATION_STATUS_TOPIC)):
+            node.create_publisher(msg_type, topic, graph.COMMAND_PUBLISHER_QOS)
+        topics = monitor.recorded_topics
+        everything = recorder_log(topics, topics)
+        deadline = time.monotonic() + 60  # a safety net: until the runner sees every writer
+        while monitor.not_yet_recording(everything):
+            assert time.monotonic() < deadline, monitor.not_yet_recording(everything)
+            monitor.spin(0.1)
+        no_command_yet = recorder_log(topics, [t for t in topics if t != '/usv0/cmd'])
+        assert monitor.not_yet_recording(no_command_yet) == ['/usv0/cmd']
+        clock_unmatched = recorder_log([t for t in topics if t != '/clock'], topics)
+        assert monitor.not_yet_recording(clock_unmatched) == ['/clock']
+        assert monitor.not_yet_recording(recorder_log(topics, [])) == topics
+    finally:
+        monitor.close()

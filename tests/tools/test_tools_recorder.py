@@ -116,14 +116,18 @@ def test_recorder_sigkill_keeps_the_closed_files(processes, tmp_path, storage):
 
 @pytest.mark.ros
 def test_recorder_logs_each_change_of_its_matched_publishers(processes, tmp_path):
-    """The lines that tell a mission runner what the bag gets: matched, then gone."""
+    """The lines that tell a mission runner what the bag gets: matched, recorded, gone."""
     from usv_tools.recorder import matched_publishers
+    from usv_tools.recorder import topics_with_messages
 
     recorder = start_recorder(processes, tmp_path / 'bag', 'mcap', '-p', 'all:=true')
     publisher = processes.start([sys.executable, HERE / 'burst_publisher.py', 1, 5])
     recorder.wait_for_line(r'\]: /usv0/cmd: 1 matched publisher\(s\)$')
     publisher.wait_for_line('published')
     assert matched_publishers(recorder.stderr)['/usv0/state'] == 1, recorder.describe()
+    recorder.wait_for_line(r'\]: /usv0/cmd: first message recorded$')
+    assert {'/usv0/state', '/usv0/cmd'} <= topics_with_messages(recorder.stderr)
+    assert recorder.stderr.count('/usv0/state: first message recorded') == 1  # of 5
     publisher.popen.send_signal(signal.SIGINT)
     publisher.wait()  # its exit code is not the subject (a CI run once saw 1 after SIGINT)
     recorder.wait_for_line(r'\]: /usv0/cmd: 0 matched publisher\(s\)$')
@@ -171,11 +175,19 @@ def test_recorder_keeps_every_message_of_a_graph_run(processes, ros_harness, ros
     last = max(steps['/usv0/state'])
     assert last > 10
     assert set(received) <= set(steps)
+    from rclpy.serialization import deserialize_message
     for topic, messages in received.items():
         missing = Counter(bytes(m) for m in messages) - recorded[topic]
+        msg_type = VesselState if topic.endswith('/state') else VesselCommand
+        lost = [deserialize_message(raw, msg_type) for raw in missing
+                if raw not in recorded[topic]]
         # The simulator republishes step 0 until every policy answered; copies sent before
         # the recorder's subscription matched reach only the earlier in-test subscriber.
-        assert all(raw in recorded[topic] for raw in missing), f'{topic}: not in the bag'
+        logs = tmp_path / 'run' / 'logs'
+        assert not lost, (f'{topic}: not in the bag: {lost}; recorded steps '
+                          f'{sorted(steps[topic])}\n{runner.describe()}\n--- recorder ---\n'
+                          f'{(logs / "recorder.log").read_text()}\n--- {topic.split("/")[1]} '
+                          f'---\n{(logs / (topic.split("/")[1] + ".log")).read_text()}')
         assert {step_of[raw] for raw in missing} <= {0}, f'{topic}: lost after step 0'
     for vessel_id in ids:
         assert steps[f'/{vessel_id}/state'] == set(range(last + 1))

@@ -377,7 +377,7 @@ class PolicyNode(Node):
     def _on_own_state(self, msg):
         if msg.step == self.answered and self._last_command is not None:
             # The simulator republishes a step's states while it still waits for commands of
-            # that step. Ours may be the one it lacks: a command published before the
+            # that step (or is held). Ours may be the one it lacks: a command published before the
             # simulator's reader matched is lost, that reader being VOLATILE. So answer again.
             self._cmd_pub.publish(self._last_command)
             return

@@ -61,6 +61,9 @@ BACKLOG_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
 STATUS_QOS = STATE_QOS
+# The manager publishes the status of step 0 once; transient local, as commands are, so that
+# a recorder whose reader the status writer matches only afterwards still gets it.
+STATUS_PUBLISHER_QOS = COMMAND_PUBLISHER_QOS
 # State-like topics whose last value is what matters to a node that starts late.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,

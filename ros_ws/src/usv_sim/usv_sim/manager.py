@@ -170,7 +170,7 @@ class ManagerNode(Node):
         self._roster_pub = self.create_publisher(FormationRoster, graph.ROSTER_TOPIC,
                                                  graph.LATCHED_QOS)
         self._status_pub = self.create_publisher(FormationStatus, graph.FORMATION_STATUS_TOPIC,
-                                                 graph.STATUS_QOS)
+                                                 graph.STATUS_PUBLISHER_QOS)
         self._alerts_pub = self.create_publisher(String, graph.ALERTS_TOPIC, graph.ALERTS_QOS)
         self.create_subscription(PointStamped, graph.GOAL_TOPIC, self._on_goal,
                                  graph.LATCHED_QOS)

@@ -19,9 +19,10 @@ republished state again) is dropped silently; other commands for another step or
 non-finite action are refused and counted, never integrated. The run ends when the leader
 is within ``goal_tolerance`` of the goal or after ``max_steps``; the node then logs a
 summary, publishes a last ``/sim/status`` with ``done`` set, and stays up until it is shut
-down. With ``hold:=true`` the simulator publishes (and republishes) step 0 but neither
-advances nor counts a timeout until ``/sim/start`` (std_srvs/Trigger) is called: the
-mission runner holds it so until its recorder has matched every publisher of the graph.
+down. With ``hold:=true`` the simulator publishes step 0, republishes it every
+``resend_period`` (answered or not) and takes its commands, but neither advances nor counts
+a timeout until ``/sim/start`` (std_srvs/Trigger) is called: the mission runner holds it so
+until its recorder has received from every writer of the graph.
 """
 
 import math
@@ -103,7 +104,8 @@ class SimulatorNode(Node):
                 '(at the start and after a spawn) before it counts as missing.',
                 check=graph.positive, float_range=(0.001, 3600.0))
         declare('resend_period', 0.2, 'Lockstep: republish the states of the current step '
-                'after this many wall seconds without all commands.', check=graph.positive,
+                'after this many wall seconds without all commands (held: every this many '
+                'seconds).', check=graph.positive,
                 float_range=(0.001, 60.0))
         declare('max_steps', 300, 'The run ends after this many samples.',
                 integer_range=(1, 10_000_000))
@@ -337,7 +339,9 @@ class SimulatorNode(Node):
         missing = [v for v in active if v.pending is None]
         if not self.held and self._timed_out(now, active, missing):
             return
-        if missing and not self._realtime_timer and (
+        # Held, the step-0 states go on even with every command in: a recorder's reader may
+        # match the state writer only after the answers, and it must get one before the start.
+        if (missing or self.held) and not self._realtime_timer and (
                 now - self._last_publish > self.params.values['resend_period']):
             self._publish_step(resend=True)
 

@@ -11,7 +11,8 @@ Starts, each in its own process group and all on one ROS domain: the recorder (`
 recorder``, every topic), the formation manager and the simulator (held at step 0), waits until the
 recorder subscribes to the graph's topics, starts one policy process per vessel (or the fleet
 host), waits until the recorder has matched every publisher of those topics (each policy's command
-writer among them), then starts the simulator (``/sim/start``). It prints progress from
+writer among them) and recorded a message of each (so that the writers have matched it too), then
+starts the simulator (``/sim/start``). It prints progress from
 ``/formation/status`` and ``/sim/status`` until the simulator's final ``/sim/status`` (``done``),
 stops the policies, the manager and the simulator (SIGINT, then SIGKILL after a grace period), then
 the recorder (which closes the bag), runs the analyzer and prints the metrics table and where the
@@ -188,19 +189,29 @@ class Monitor:
                 if not any(i.node_name == 'recorder'
                            for i in self.node.get_subscriptions_info_by_topic(t))]
 
-    def not_yet_matched(self, matched):
-        """Return the recorded topics with a publisher the recorder has not matched yet.
+    def not_yet_recording(self, recorder_log):
+        """Return the recorded topics whose writer may not reach the recorder yet.
 
-        ``matched``: the recorder's matched-publisher counts. A command topic counts only once
-        its policy node's writer is there beside the runner's own placeholder.
+        ``recorder_log``: the recorder's log so far (its matched-publisher counts and the
+        topics it recorded a message of). A command topic counts only once its policy node's
+        writer is there beside the runner's own placeholder. A matched reader is not enough:
+        the writer matches it on its own, later, and until then sends it nothing, so each
+        topic also needs a recorded message (the held simulator republishes step 0; the
+        other writers are transient local).
         """
-        unmatched = []
+        from usv_tools.recorder import matched_publishers
+        from usv_tools.recorder import topics_with_messages
+
+        matched = matched_publishers(recorder_log)
+        with_messages = topics_with_messages(recorder_log)
+        pending = []
         for topic in self.recorded_topics:
             publishers = self.node.get_publishers_info_by_topic(topic)
             wanted = 2 if topic in self._command_topics else 1
-            if len(publishers) < wanted or matched.get(topic, 0) < len(publishers):
-                unmatched.append(topic)
-        return unmatched
+            if (len(publishers) < wanted or matched.get(topic, 0) < len(publishers)
+                    or topic not in with_messages):
+                pending.append(topic)
+        return pending
 
     def start_simulator(self, timeout):
         """Call ``/sim/start``; MissionError if it does not answer within timeout seconds."""
@@ -283,7 +294,6 @@ class Mission:
     def run(self):
         """Run until the simulator's end marker; raise Interrupted or MissionError."""
         from usv_formation.formation import load_formation
-        from usv_tools.recorder import matched_publishers
 
         vessel_ids = load_formation(self.config.formation).ids
         self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -307,15 +317,15 @@ class Mission:
             self._start(spec)
         policies_started = time.monotonic()
         deadline = policies_started + READY_TIMEOUT_S
-        while unmatched := self.monitor.not_yet_matched(
-                matched_publishers(self.recorder.log_text())):
+        while pending := self.monitor.not_yet_recording(self.recorder.log_text()):
             self._check()
             if time.monotonic() > deadline:
-                raise MissionError(f'the recorder did not match every publisher of {unmatched} '
-                                   f'within {READY_TIMEOUT_S:g} s (log {self.recorder.log_path})')
+                raise MissionError(f'the recorder did not match and receive every publisher of '
+                                   f'{pending} within {READY_TIMEOUT_S:g} s '
+                                   f'(log {self.recorder.log_path})')
             self.monitor.spin(0.1)
         self.monitor.start_simulator(READY_TIMEOUT_S)
-        self.say(f'recorder matched every publisher after '
+        self.say(f'recorder matched and received every publisher after '
                  f'{time.monotonic() - policies_started:.1f} s; simulator started')
         printed, printed_step = 0.0, None
         while True:

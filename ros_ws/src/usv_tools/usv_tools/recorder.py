@@ -15,9 +15,13 @@ vessels that join later. When every publisher of a topic is TRANSIENT_LOCAL (lat
 subscription is too, and gets the last messages published before the recorder started.
 
 The recorder logs the number of publishers each subscription has matched whenever it changes
-(``<topic>: <n> matched publisher(s)``; :func:`matched_publishers` reads them back): a node
-that sees a topic's publishers on the graph has not necessarily been matched to the recorder
-yet, and whoever starts a run after the recorder can wait for these lines.
+(``<topic>: <n> matched publisher(s)``; :func:`matched_publishers` reads them back), and the
+first message it records of each topic (``<topic>: first message recorded``;
+:func:`topics_with_messages`). A node that sees a topic's publishers on the graph has not
+necessarily been matched to the recorder yet, and a matched subscription does not mean that
+the writer has matched it too (DDS discovery matches each side on its own; the writer's side
+came up to 380 ms later here, while a lockstep run takes a sample every 11 ms): only a
+message received does. Whoever starts a run after the recorder can wait for both lines.
 
 SIGINT or SIGTERM: the node stops taking new work, drains what DDS has already delivered,
 writes everything queued and closes the bag (metadata.yaml names every file). See
@@ -56,11 +60,18 @@ DRAIN_QUIET_S = 0.3
 DRAIN_LIMIT_S = 5.0
 MATCHED_LOG = '{topic}: {count} matched publisher(s)'
 _MATCHED_LINE = re.compile(r'\]: (\S+): (\d+) matched publisher\(s\)$', re.MULTILINE)
+FIRST_MESSAGE_LOG = '{topic}: first message recorded'
+_FIRST_MESSAGE_LINE = re.compile(r'\]: (\S+): first message recorded$', re.MULTILINE)
 
 
 def matched_publishers(log_text):
     """Return ``{topic: count}`` from the newest matched-publisher lines of a recorder log."""
     return {topic: int(count) for topic, count in _MATCHED_LINE.findall(log_text)}
+
+
+def topics_with_messages(log_text):
+    """Return the set of topics a recorder log says it recorded a message of."""
+    return set(_FIRST_MESSAGE_LINE.findall(log_text))
 
 
 def subscription_qos(publisher_profiles, depth):
@@ -122,6 +133,7 @@ class RecorderNode(Node):
         self.types = BagTypestore()
         self.subscriptions_by_topic = {}
         self.matched = {}
+        self.topics_with_messages = set()
         self.skipped = set()
         self.received = 0
         self.get_logger().info(
@@ -179,6 +191,9 @@ class RecorderNode(Node):
             # rosbag2 stores the time DDS received the message, not when it was taken.
             self.writer.write(topic, info.get('received_timestamp') or time.time_ns(), data)
             self.received += 1
+            if topic not in self.topics_with_messages:
+                self.topics_with_messages.add(topic)
+                self.get_logger().info(FIRST_MESSAGE_LOG.format(topic=topic))
         return on_message
 
     def stop_discovery(self):
