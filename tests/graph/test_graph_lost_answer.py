@@ -28,8 +28,9 @@ def test_a_republished_state_gets_the_lost_answer_again(processes, ros_harness):
     states = node.create_publisher(graph.VesselState, graph.state_topic('usv0'),
                                    graph.STATE_QOS)
     first, again = [], []
+    # Transient local: the leader's writer may match this reader only after its answer.
     early = node.create_subscription(VesselCommand, graph.command_topic('usv0'), first.append,
-                                     graph.COMMAND_QOS)
+                                     graph.COMMAND_PUBLISHER_QOS)
     leader = processes.start(['ros2', 'run', 'usv_policy', 'leader']
                              + ros_args({'vessel_id': 'usv0', 'controller': 'classical'}))
     leader.wait_for_line(r'usv0: from the roster')
