@@ -1,6 +1,5 @@
 """(a) case1 in lockstep, one process per vessel, equals the offline evaluator to 1e-6 m."""
 
-
 from graph_harness import evaluator_states
 from graph_harness import have_models
 import numpy as np

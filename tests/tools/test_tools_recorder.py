@@ -144,6 +144,7 @@ def test_recorder_keeps_every_message_of_a_graph_run(processes, ros_harness, ros
     from rclpy.qos import HistoryPolicy
     from rclpy.qos import QoSProfile
     from rclpy.qos import ReliabilityPolicy
+    from rclpy.serialization import deserialize_message
     from usv_formation_msgs.msg import VesselCommand
     from usv_formation_msgs.msg import VesselState
 
@@ -175,19 +176,19 @@ def test_recorder_keeps_every_message_of_a_graph_run(processes, ros_harness, ros
     last = max(steps['/usv0/state'])
     assert last > 10
     assert set(received) <= set(steps)
-    from rclpy.serialization import deserialize_message
+    logs = tmp_path / 'run' / 'logs'
     for topic, messages in received.items():
         missing = Counter(bytes(m) for m in messages) - recorded[topic]
+        # The held simulator republishes step 0 until it is started; copies sent before the
+        # recorder's subscription matched reach only the earlier in-test subscriber.
         msg_type = VesselState if topic.endswith('/state') else VesselCommand
         lost = [deserialize_message(raw, msg_type) for raw in missing
                 if raw not in recorded[topic]]
-        # The simulator republishes step 0 until every policy answered; copies sent before
-        # the recorder's subscription matched reach only the earlier in-test subscriber.
-        logs = tmp_path / 'run' / 'logs'
+        vessel_id = topic.split('/')[1]
         assert not lost, (f'{topic}: not in the bag: {lost}; recorded steps '
                           f'{sorted(steps[topic])}\n{runner.describe()}\n--- recorder ---\n'
-                          f'{(logs / "recorder.log").read_text()}\n--- {topic.split("/")[1]} '
-                          f'---\n{(logs / (topic.split("/")[1] + ".log")).read_text()}')
+                          f'{(logs / "recorder.log").read_text()}\n--- {vessel_id} ---\n'
+                          f'{(logs / f"{vessel_id}.log").read_text()}')
         assert {step_of[raw] for raw in missing} <= {0}, f'{topic}: lost after step 0'
     for vessel_id in ids:
         assert steps[f'/{vessel_id}/state'] == set(range(last + 1))
