@@ -20,8 +20,8 @@ first message it records of each topic (``<topic>: first message recorded``;
 :func:`topics_with_messages`). A node that sees a topic's publishers on the graph has not
 necessarily been matched to the recorder yet, and a matched subscription does not mean that
 the writer has matched it too (DDS discovery matches each side on its own; the writer's side
-came up to 380 ms later here, while a lockstep run takes a sample every 11 ms): only a
-message received does. Whoever starts a run after the recorder can wait for both lines.
+came up to 382 ms later here, while a classical lockstep run takes a sample every 11 ms):
+only a message received does. Whoever starts a run after the recorder can wait for both lines.
 
 SIGINT or SIGTERM: the node stops taking new work, drains what DDS has already delivered,
 writes everything queued and closes the bag (metadata.yaml names every file). See
