@@ -44,6 +44,8 @@ far_start_scale: 3.0        # ... by this factor
 distance_scale_m: 1.0
 angle_scale_deg: 2.0
 objective: bar             # each follower's second-half mean errors, squared ('samples': every sample)
+bar_window_start: 0.5      # share of each run before that window begins (0.5: the bar's half;
+                           # session 45: 0.4 put 2 and 5 fewer followers inside on two seeds)
 loss_start: 10             # first sample counted by 'samples'
 outlier_cap: 0.0           # > 0: a follower's mean error beyond it counts linearly, not squared
 bar_count_weight: 2.0      # > 0: each follower also counts this times a smooth count of its

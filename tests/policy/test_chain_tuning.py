@@ -689,6 +689,8 @@ def test_a_run_of_two_workers_resumes_exactly_and_stops_its_helper_on_ctrl_c(
     ('infeasible_slot_angle_share=-0.5', 'infeasible_slot_angle_share'),
     ('chain_gradient_scale=1.5', 'chain_gradient_scale'),
     ('bar_count_width=0', 'bar_count_width'),
+    ('bar_window_start=1', 'bar_window_start'),
+    (('objective=samples', 'bar_count_weight=0', 'bar_window_start=0.4'), 'bar_window_start'),
     # The recipe's count weight means nothing to the per-sample objective.
     ('objective=samples', 'bar_count_weight'),
     (('objective=samples', 'bar_count_weight=0', 'outlier_cap=2'), 'outlier_cap'),
@@ -765,6 +767,21 @@ def test_a_window_start_replaces_the_half_of_each_run():
     assert float(chain_tuning.chain_loss(distance, angle, active, config, 0.0,
                                          window_start=1)) == pytest.approx(
         (4.5 ** 2 + 2.5 ** 2) / 2)
+
+
+def test_the_bar_window_start_moves_where_each_runs_window_begins():
+    # The copies of the test above: 9 samples (runs of 8 steps) and 5 (4 steps).
+    active = torch.ones(9, 2)
+    active[5:, 1] = 0.0
+    distance = torch.arange(9.0)[:, None, None].expand(9, 2, 1)
+    angle = torch.zeros(9, 2, 1)
+    config = chain_tuning.ChainTuningConfig(objective='bar', bar_window_start=0.25)
+    # A quarter of 8 and of 4 steps in: means of 2..8 and of 1..4.
+    assert float(chain_tuning.chain_loss(distance, angle, active, config, 0.0)) == (
+        pytest.approx((5.0 ** 2 + 2.5 ** 2) / 2))
+    half = dataclasses.replace(config, bar_window_start=0.5)
+    assert float(chain_tuning.chain_loss(distance, angle, active, half, 0.0)) == (
+        pytest.approx((6.0 ** 2 + 3.0 ** 2) / 2))
 
 
 def test_separation_penalty_counts_close_pairs_only():

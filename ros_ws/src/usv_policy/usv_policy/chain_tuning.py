@@ -102,6 +102,10 @@ class ChainTuningConfig:
         objective: ``'bar'`` scores every follower as the bar does, by its mean errors over
             the second half of its copy's run; ``'samples'`` averages the errors of every
             sample from ``loss_start`` on. See :func:`chain_loss`.
+        bar_window_start: with ``'bar'``, the share of each copy's run before the window of
+            the follower's mean errors begins: 0.5 is the bar's own second half; less asks
+            the followers to settle sooner than the bar does, a margin for the formations
+            whose start transients last longer than the training formations' do.
         loss_start: the first sample counted by ``'samples'``; the ones before are the
             start transient, which the bar does not score either.
         bar_count_weight, bar_count_width: with ``'bar'`` and a weight > 0, each follower
@@ -197,6 +201,7 @@ class ChainTuningConfig:
     distance_scale_m: float = 1.0
     angle_scale_deg: float = 2.0
     objective: str = 'bar'
+    bar_window_start: float = 0.5
     loss_start: int = 10
     outlier_cap: float = 0.0
     bar_count_weight: float = 0.0
@@ -258,6 +263,9 @@ class ChainTuningConfig:
             ('bar_count_weight', self.bar_count_weight == 0.0 or self.objective == 'bar',
              "0 unless objective is 'bar'"),
             ('bar_count_width', self.bar_count_width > 0.0, '> 0'),
+            ('bar_window_start', 0.0 <= self.bar_window_start < 1.0, 'in [0, 1)'),
+            ('bar_window_start', self.bar_window_start == 0.5 or self.objective == 'bar',
+             "0.5 unless objective is 'bar'"),
             ('infeasible_slot_weight', 0.0 <= self.infeasible_slot_weight <= 1.0, 'in [0, 1]'),
             ('infeasible_slot_angle_share', 0.0 <= self.infeasible_slot_angle_share <= 1.0,
              'in [0, 1]'),
@@ -733,7 +741,8 @@ def chain_loss(distance_error, angle_error, active, config, smooth=1e-3, total=w
     ``'samples'``: the mean over every counted sample (from ``loss_start``) and follower of
     ``|d err| / distance_scale_m + |angle err| / angle_scale_deg``. ``'bar'``: what the bar
     scores, each follower's mean errors over the second half of its copy's run (the run
-    ends where the leader arrives, as in :func:`usv_formation.metrics.summarize_run`), in
+    ends where the leader arrives, as in :func:`usv_formation.metrics.summarize_run`; the
+    window begins ``config.bar_window_start`` of the way into it), in
     the same units, squared so that the followers furthest outside weigh most (linearly
     beyond ``config.outlier_cap``, if > 0), plus ``config.bar_count_weight`` times a smooth
     count of the followers outside the bar (:func:`soft_outside`), and averaged. ``|x|`` is
@@ -751,7 +760,8 @@ def chain_loss(distance_error, angle_error, active, config, smooth=1e-3, total=w
         weight = weight.expand(2, *weight.shape)
     if config.objective == 'bar':
         if window_start is None:
-            window_start = ((active.sum(0).long() - 1) // 2)[None, :]
+            runs = active.sum(0) - 1.0
+            window_start = (runs * config.bar_window_start).floor().long()[None, :]
         window = counted_samples(active, window_start)
         count = window.sum(0).clamp(min=1.0)
         means = torch.stack([(distance * window).sum(0) / count,
