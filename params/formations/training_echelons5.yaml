@@ -3,7 +3,7 @@
 # same side as the vessel it follows (training_echelons4.yaml one rank deeper), at 28 m and 165
 # deg, where the fifth ranks still pass the steady-turn check (8.8 m/s in a 4 deg/s turn; at
 # training_echelons4's 30 m and 160 deg they would need 9.9). Not a test case, and not in the
-# recipe: in turn with the three others it put 1 and 2 fewer followers inside on two seeds.
+# recipe: in turn with the three others it put 1 fewer follower inside on each of two seeds.
 name: training_echelons5
 vessels:
   - {id: usv0, type: leader, position: [250.0, 250.0], heading_deg: 90.0, speed: 5.0}
