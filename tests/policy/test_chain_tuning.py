@@ -752,12 +752,20 @@ def test_the_bar_count_adds_a_smooth_count_of_the_followers_outside_the_bar():
     assert abs(float(means.grad[0, 0])) < 1e-2 and abs(float(means.grad[0, 2])) < 1e-6
 
 
-def test_a_window_start_replaces_the_half_of_each_run():
-    # Two copies: one counting all 9 samples (its half starts at sample 4), one 5 (at 2).
+def runs_of_8_and_4_steps():
+    """``(active, distance, angle)`` of two copies, one follower each, off by the sample.
+
+    One copy counts all 9 samples (its half starts at sample 4), the other 5 (at 2); each
+    follower's distance error is the sample's number, its angle error 0.
+    """
     active = torch.ones(9, 2)
     active[5:, 1] = 0.0
     distance = torch.arange(9.0)[:, None, None].expand(9, 2, 1)
-    angle = torch.zeros(9, 2, 1)
+    return active, distance, torch.zeros(9, 2, 1)
+
+
+def test_a_window_start_replaces_the_half_of_each_run():
+    active, distance, angle = runs_of_8_and_4_steps()
     config = chain_tuning.ChainTuningConfig(objective='bar')
     halves = torch.tensor([[4, 2]])
     assert float(chain_tuning.chain_loss(distance, angle, active, config, 0.0,
@@ -770,11 +778,7 @@ def test_a_window_start_replaces_the_half_of_each_run():
 
 
 def test_the_bar_window_start_moves_where_each_runs_window_begins():
-    # The copies of the test above: 9 samples (runs of 8 steps) and 5 (4 steps).
-    active = torch.ones(9, 2)
-    active[5:, 1] = 0.0
-    distance = torch.arange(9.0)[:, None, None].expand(9, 2, 1)
-    angle = torch.zeros(9, 2, 1)
+    active, distance, angle = runs_of_8_and_4_steps()
     config = chain_tuning.ChainTuningConfig(objective='bar', bar_window_start=0.25)
     # A quarter of 8 and of 4 steps in: means of 2..8 and of 1..4.
     assert float(chain_tuning.chain_loss(distance, angle, active, config, 0.0)) == (
