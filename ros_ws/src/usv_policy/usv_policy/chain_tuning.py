@@ -104,8 +104,8 @@ class ChainTuningConfig:
             sample from ``loss_start`` on. See :func:`chain_loss`.
         bar_window_start: with ``'bar'``, the share of each copy's run before the window of
             the follower's mean errors begins: 0.5 is the bar's own second half; less asks
-            the followers to settle sooner than the bar does, a margin for the formations
-            whose start transients last longer than the training formations' do.
+            the followers to settle sooner than the bar does (session 45: 0.4 put fewer
+            followers inside on the formations not tuned on, on two seeds).
         loss_start: the first sample counted by ``'samples'``; the ones before are the
             start transient, which the bar does not score either.
         bar_count_weight, bar_count_width: with ``'bar'`` and a weight > 0, each follower
@@ -740,9 +740,9 @@ def chain_loss(distance_error, angle_error, active, config, smooth=1e-3, total=w
 
     ``'samples'``: the mean over every counted sample (from ``loss_start``) and follower of
     ``|d err| / distance_scale_m + |angle err| / angle_scale_deg``. ``'bar'``: what the bar
-    scores, each follower's mean errors over the second half of its copy's run (the run
-    ends where the leader arrives, as in :func:`usv_formation.metrics.summarize_run`; the
-    window begins ``config.bar_window_start`` of the way into it), in
+    scores, each follower's mean errors over the second half of its copy's run (from
+    ``config.bar_window_start`` of the way into it; the run ends where the leader arrives,
+    as in :func:`usv_formation.metrics.summarize_run`), in
     the same units, squared so that the followers furthest outside weigh most (linearly
     beyond ``config.outlier_cap``, if > 0), plus ``config.bar_count_weight`` times a smooth
     count of the followers outside the bar (:func:`soft_outside`), and averaged. ``|x|`` is
