@@ -109,9 +109,7 @@ class DdpgController:
             followed_previous = None if m is None or previous is None else previous[m]
             ahead, own = None, None
             if m is not None and self.followed_plan_horizon:
-                # Behind the leader its plan; behind a follower that one's prediction of the
-                # previous sample, the leader's plan standing in at the first sample.
-                ahead = self._own_plans.get(m, plan[:self.followed_plan_horizon])
+                ahead = self.followed_own_plan(m, plan)
                 own = []
             accel[i], turn_rate[i] = vessel_command(
                 self.actors[vessel.role], vessel.role, state[i], followed, goal,
@@ -121,6 +119,15 @@ class DdpgController:
                 own_plans[i] = own[0]
         self._own_plans = own_plans
         return accel, turn_rate
+
+    def followed_own_plan(self, followed, leader_plan):
+        """Return the coming turn commands of vessel ``followed`` that its follower observes.
+
+        At this sample: behind the leader its plan (``leader_plan``); behind a follower that
+        one's prediction of the previous sample, the leader's plan standing in at the first.
+        ``benchmarks/known_plans.py`` replaces it by the commands the followed vessel sends.
+        """
+        return self._own_plans.get(followed, leader_plan[:self.followed_plan_horizon])
 
 
 def leader_law(actor, goal, limits):
