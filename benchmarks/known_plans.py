@@ -80,18 +80,29 @@ def bar_sides(formation, states, goal, limits):
             for vessel, e in followers.items()}
 
 
-def run_with_known_plans(formation, goal, limits, models_dir, passes):
-    """Run ``formation`` to ``goal`` with the predictions, then ``passes`` times with plans.
+def known_plan_controller(formation, limits, models_dir):
+    """Return a :class:`KnownPlanController` of the models in ``models_dir``.
 
-    Returns ``(predicted, known, change)``: :func:`bar_sides` of the first run and of the
-    last, and the largest change (rad/s) of a command between the last two runs (``inf``
-    where they differ in length).
+    Raises:
+        ValueError: the models observe no followed vessel's plan (nothing to feed).
     """
     layout = model_follower_layout(models_dir)
     if not mdp.follower_layout(layout).followed_plan_horizon:
         raise ValueError(f'the models in {models_dir} observe no followed vessel plan '
                          f'(layout {layout!r})')
-    controller = KnownPlanController(formation, limits, models_dir, layout)
+    return KnownPlanController(formation, limits, models_dir, layout)
+
+
+def run_with_known_plans(controller, goal, passes):
+    """Run the ``controller``'s formation to ``goal`` with the predictions, then with plans.
+
+    The runs with known plans are at most ``passes``, ending at the fixed point. Returns
+    ``(predicted, known, change)``: :func:`bar_sides` of the first run and of the last, and
+    the largest change (rad/s) of a command between the last two runs (``inf`` where they
+    differ in length).
+    """
+    formation, limits = controller.formation, controller.limits
+    controller.commands = None
     states = run_formation(formation, goal, controller, limits, STEP_LIMIT)
     predicted = bar_sides(formation, states, goal, limits)
     change = np.inf
@@ -112,9 +123,9 @@ def score_set(name, limits, models_dir, passes):
             'changed': [], 'largest_last_change_deg_s': 0.0}
     for path in formation_paths(name):
         formation = load_formation(path)
+        controller = known_plan_controller(formation, limits, models_dir)
         for goal in SETS[name][1]:
-            predicted, known, change = run_with_known_plans(formation, goal, limits,
-                                                            models_dir, passes)
+            predicted, known, change = run_with_known_plans(controller, goal, passes)
             line['followers'] += len(known)
             line['inside_with_predictions'] += sum(side[2] for side in predicted.values())
             line['inside_with_known_plans'] += sum(side[2] for side in known.values())

@@ -37,8 +37,8 @@ def test_without_commands_the_controller_runs_as_the_evaluator():
 
 def test_the_passes_end_where_each_follower_is_fed_what_the_vessel_ahead_sends():
     formation = load_formation(CASE2)
-    predicted, known, change = known_plans.run_with_known_plans(formation, GOAL, LIMITS,
-                                                                MODELS, passes=8)
+    controller = known_plans.known_plan_controller(formation, LIMITS, MODELS)
+    predicted, known, change = known_plans.run_with_known_plans(controller, GOAL, passes=8)
     assert change == 0.0
     assert set(known) == set(predicted) == {v.id for v in formation.vessels[1:]}
     # The fed plans differ from the predictions, so the runs do.
@@ -59,7 +59,7 @@ def test_the_report_counts_both_runs_and_lists_the_followers_that_cross(tmp_path
 def test_models_that_observe_no_followed_plan_are_refused_by_layout(monkeypatch):
     monkeypatch.setattr(known_plans, 'model_follower_layout', lambda models_dir: 'relative')
     with pytest.raises(ValueError, match="observe no followed vessel plan .layout 'relative'"):
-        known_plans.run_with_known_plans(load_formation(CASE2), GOAL, LIMITS, MODELS, 1)
+        known_plans.known_plan_controller(load_formation(CASE2), LIMITS, MODELS)
 
 
 def test_a_missing_models_directory_is_an_error_that_names_it(tmp_path, capsys):
