@@ -15,14 +15,13 @@ also gives the autograd nodes of one batch of each formation. Usage::
 """
 
 import argparse
-import json
 import os
-import platform
 import statistics
 import sys
 import time
 
 import torch
+from torch_report import write_report
 from usv_formation import formation as formation_lib, kinematics, mdp
 from usv_policy import chain_tuning
 from usv_policy.actor import ExportedActor, load_actor, PlanPredictor
@@ -133,13 +132,8 @@ def main(argv=None):
         print(f'chain_iteration_cost: error: {error}', file=sys.stderr)
         return 2
     report = {'results': results, 'models': args.models, 'samples': args.samples,
-              'repeats': args.repeats, 'threads': 1,
-              'machine': {'platform': platform.platform(), 'cpus': os.cpu_count(),
-                          'torch': torch.__version__}}
-    os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
-    with open(args.json, 'w', encoding='utf-8') as stream:
-        json.dump(report, stream, indent=2)
-    print(f'wrote {args.json}')
+              'repeats': args.repeats, 'threads': 1}
+    write_report(args.json, report)
     return 0
 
 

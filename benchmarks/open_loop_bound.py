@@ -17,26 +17,30 @@ is reported beside the errors.
 With ``--rank-by-rank`` the followers are optimised one rank at a time, each rank for its
 own score with the ranks ahead fixed (:func:`bound`): a follower that the joint bound puts
 inside and this one leaves outside needs the vessels ahead to give up some of their own
-score for it. With ``--window-start N`` every follower's mean errors are taken from sample
+score for it. With ``--only-ranks R[,R ...]`` only the followers of those ranks are
+optimised, every other vessel replaying the actors' commands: a follower that this bound
+puts inside and the actors leave outside is held back by its own actor, not by the vessels
+ahead as the actors drive them (the ranks behind it, still replaying, are no longer scored
+meaningfully). With ``--window-start N`` every follower's mean errors are taken from sample
 ``N`` to the end of the run instead of over its second half (still squared as the bar's): an
 objective blind to where the bar's half starts, as every follower is (none sees the goal),
 scored by the bar all the same. Usage::
 
     python benchmarks/open_loop_bound.py --formation params/formations/diamond8.yaml
         --goal 480,300 [--goal X,Y ...] [--models models] [--iterations 3000]
-        [--rank-by-rank] [--window-start N] [--json output/open_loop_bound.json]
+        [--rank-by-rank | --only-ranks R[,R ...]] [--window-start N]
+        [--json output/open_loop_bound.json]
 
 (one command line).
 """
 
 import argparse
-import json
 import os
-import platform
 import sys
 import time
 
 import torch
+from torch_report import write_report
 from usv_formation import kinematics, mdp, metrics
 from usv_formation.formation import load_formation
 from usv_policy import chain_tuning
@@ -147,7 +151,7 @@ def actors_run(formation, goal, limits, models):
 
 
 def bound(formation, goal, limits, models, iterations, lr, rank_by_rank=False,
-          window_start=None):
+          window_start=None, only_ranks=None):
     """Optimise one run's follower actions; return the actors' and the bound's scores.
 
     ``models`` is :func:`load_models`' triple. With ``rank_by_rank`` the followers of rank
@@ -155,14 +159,20 @@ def bound(formation, goal, limits, models, iterations, lr, rank_by_rank=False,
     1's actions fixed, and so on: no vessel gives anything up for the ranks behind it, as a
     controller that serves its own score and knows nothing of the vessels behind it would
     not (each follower's policy node sees only itself and the vessel it follows).
+    With ``only_ranks`` (ranks, in place of ``rank_by_rank``) only the followers of those
+    ranks are optimised, together, every other vessel replaying the actors' commands.
     ``window_start``: see :func:`group_loss`; the scores returned are the bar's either way.
     """
     rollout, run_args, states = actors_run(formation, goal, limits, models)
     config = chain_tuning.ChainTuningConfig(objective='bar')
     ranks = follower_ranks(formation.topology())
     every = torch.ones(len(ranks), dtype=torch.bool)
-    groups = ([ranks == rank for rank in range(1, int(ranks.max()) + 1)] if rank_by_rank
-              else [every])
+    if only_ranks:
+        groups = [torch.isin(ranks, torch.tensor(only_ranks))]
+    elif rank_by_rank:
+        groups = [ranks == rank for rank in range(1, int(ranks.max()) + 1)]
+    else:
+        groups = [every]
     with torch.no_grad():
         actors_loss = group_loss(rollout, run_args, config, every, window_start)
     for group in groups:
@@ -187,6 +197,27 @@ def follower_ranks(topology):
             ahead, depth = topology.followed[ahead], depth + 1
         rank[vessel] = depth
     return torch.tensor(rank[1:])
+
+
+def parse_ranks(text):
+    """Parse ``--only-ranks``: comma-separated follower ranks, each >= 1."""
+    try:
+        ranks = sorted({int(rank) for rank in text.split(',')})
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not a list of ranks: {text!r}') from None
+    if ranks[0] < 1:
+        raise argparse.ArgumentTypeError(f'ranks start at 1 (behind the leader): {text!r}')
+    return ranks
+
+
+def check_ranks(formation, only_ranks):
+    """Raise ``ValueError`` if ``formation`` has no follower of the ranks ``only_ranks``."""
+    if only_ranks is None:
+        return
+    deepest = int(follower_ranks(formation.topology()).max())
+    if only_ranks[0] > deepest:
+        raise ValueError(f'{formation.name}: no follower of rank {only_ranks[0]}; its deepest '
+                         f'rank is {deepest}')
 
 
 def clip_to_bounds(rollout):
@@ -253,8 +284,11 @@ def main(argv=None):
     parser.add_argument('--iterations', type=int, default=3000)
     parser.add_argument('--lr', type=float, default=3e-3, help='Adam step (m/s^2 and rad/s)')
     parser.add_argument('--json', default=os.path.join('output', 'open_loop_bound.json'))
-    parser.add_argument('--rank-by-rank', action='store_true',
-                        help='optimise rank 1 for its own score, then rank 2 behind it, ...')
+    plans = parser.add_mutually_exclusive_group()
+    plans.add_argument('--rank-by-rank', action='store_true',
+                       help='optimise rank 1 for its own score, then rank 2 behind it, ...')
+    plans.add_argument('--only-ranks', type=parse_ranks, default=None, metavar='R[,R ...]',
+                       help="optimise only these ranks' followers, behind the actors")
     parser.add_argument('--window-start', type=int, default=None, metavar='N',
                         help="optimise each follower's mean errors from sample N on instead "
                         "of over the run's second half (the scores stay the bar's)")
@@ -270,6 +304,8 @@ def main(argv=None):
         limits = kinematics.VesselLimits.from_yaml(args.vessels)
         formations = [load_formation(path) for path in args.formation]
         models = load_models(args.models, limits)
+        for formation in formations:
+            check_ranks(formation, args.only_ranks)
     except (OSError, ValueError) as error:
         print(f'open_loop_bound: error: {error}', file=sys.stderr)
         return 2
@@ -278,7 +314,7 @@ def main(argv=None):
     for formation in formations:
         for goal in args.goal:
             result = bound(formation, goal, limits, models, args.iterations, args.lr,
-                           args.rank_by_rank, args.window_start)
+                           args.rank_by_rank, args.window_start, args.only_ranks)
             runs.append({'formation': formation.name, 'goal': list(goal), **result})
             for vid, actor in result['actors'].items():
                 best = result['open_loop'][vid]
@@ -295,14 +331,10 @@ def main(argv=None):
           f'{counts["open_loop"]}/{total}')
     report = {'runs': runs, 'inside': counts, 'followers': total, 'models': args.models,
               'iterations': args.iterations, 'lr': args.lr,
-              'rank_by_rank': args.rank_by_rank, 'window_start': args.window_start,
-              'wall_time_s': round(time.time() - started, 1),
-              'machine': {'platform': platform.platform(), 'cpus': os.cpu_count(),
-                          'torch': torch.__version__}}
-    os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
-    with open(args.json, 'w', encoding='utf-8') as stream:
-        json.dump(report, stream, indent=1)
-    print(f'wrote {args.json}')
+              'rank_by_rank': args.rank_by_rank, 'only_ranks': args.only_ranks,
+              'window_start': args.window_start,
+              'wall_time_s': round(time.time() - started, 1)}
+    write_report(args.json, report)
     return 0
 
 

@@ -253,6 +253,10 @@ def test_followed_plan_layout_appends_the_plan_of_the_vessel_ahead_and_needs_it(
     assert observation[len(slotted):].tolist() == ahead.tolist()
     with pytest.raises(ValueError, match=f'{layout!r} observes the plan of the followed'):
         mdp.follower_observation(*args, layout, None, 1.0, plan)
+    # A plan one entry short would shift every input after it; it is refused instead.
+    with pytest.raises(ValueError, match=f'{layout!r} observes 10 entries of the followed '
+                       r"vessel's plan, got an array of shape \(9,\)"):
+        mdp.follower_observation(*args, layout, None, 1.0, plan, ahead[:-1])
 
 
 # From the Table II leader start, (303, 196) lies inside the right turning circle and

@@ -102,3 +102,31 @@ def test_a_window_start_optimises_the_errors_from_that_sample_on():
     with pytest.raises(SystemExit):
         open_loop_bound.main(['--formation', 'case1.yaml', '--goal', '1,2',
                               '--window-start', '-1'])
+
+
+def test_only_ranks_optimises_those_ranks_behind_the_actors_as_they_drove(tmp_path, capsys):
+    limits = kinematics.VesselLimits.from_yaml(os.path.join(ROOT, 'params', 'vessels.yaml'))
+    formation_path = os.path.join(ROOT, 'params', 'formations', 'case2.yaml')
+    formation = load_formation(formation_path)
+    models = open_loop_bound.load_models(os.path.join(ROOT, 'models'), limits)
+    result = open_loop_bound.bound(formation, (480.0, 300.0), limits, models, 100, 3e-3,
+                                   only_ranks=[2])
+    ranks = open_loop_bound.follower_ranks(formation.topology()).tolist()
+    ids = [vessel.id for vessel in formation.vessels[1:]]
+    # The first rank replays the actors' commands, so its run is theirs.
+    for vid in (vid for vid, rank in zip(ids, ranks) if rank == 1):
+        assert result['open_loop'][vid] == pytest.approx(result['actors'][vid], abs=1e-9)
+
+    def second_rank_score(run):
+        return sum(d ** 2 + (a / 2.0) ** 2 for vid, (d, a) in run.items()
+                   if ranks[ids.index(vid)] == 2)
+    assert second_rank_score(result['open_loop']) < second_rank_score(result['actors'])
+    out = str(tmp_path / 'out.json')
+    assert open_loop_bound.main(['--formation', formation_path, '--goal', '1,2',
+                                 '--only-ranks', '3', '--json', out]) == 2
+    assert 'case2: no follower of rank 3; its deepest rank is 2' in capsys.readouterr().err
+    assert not os.path.exists(out)
+    for refused in (['--only-ranks', '0'], ['--only-ranks', 'two'],
+                    ['--only-ranks', '2', '--rank-by-rank']):
+        with pytest.raises(SystemExit):
+            open_loop_bound.main(['--formation', formation_path, '--goal', '1,2', *refused])

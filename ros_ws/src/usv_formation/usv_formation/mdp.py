@@ -243,7 +243,8 @@ def follower_observation(state_n, state_m, side, distance_req, angle_req, format
     on (:func:`leader_plan`), used by ``'relative_plan'`` only, which refuses to go without.
     ``followed_own_plan`` ``(..., PLAN_HORIZON)`` is the followed vessel's turn commands
     from this sample on (the leader's plan, or a follower's prediction of its own, made at
-    the sample before), for the layouts that observe it, which refuse to go without.
+    the sample before), for the layouts that observe it, which refuse to go without it and
+    refuse one of another length.
     """
     layout = follower_layout(layout)
     if layout.plan_horizon:
@@ -295,7 +296,12 @@ def follower_observation(state_n, state_m, side, distance_req, angle_req, format
         if followed_own_plan is None:
             raise ValueError(f'follower layout {layout.name!r} observes the plan of the '
                              'followed vessel, and none was given')
-        columns += list(np.moveaxis(np.asarray(followed_own_plan, dtype=float), -1, 0))
+        followed_own_plan = np.asarray(followed_own_plan, dtype=float)
+        if followed_own_plan.shape[-1:] != (layout.followed_plan_horizon,):
+            raise ValueError(f'follower layout {layout.name!r} observes '
+                             f'{layout.followed_plan_horizon} entries of the followed '
+                             f"vessel's plan, got an array of shape {followed_own_plan.shape}")
+        columns += list(np.moveaxis(followed_own_plan, -1, 0))
     shapes = {np.shape(column) for column in columns}
     if len(shapes) > 1:
         # Broadcasting costs more than the whole observation of one vessel (a policy node's
