@@ -72,6 +72,28 @@ def test_slot_option_draws_new_slots_that_the_rewards_use():
     assert paper[~changed].all() and not paper[changed].all(axis=1).any()
 
 
+def test_shared_slots_give_a_share_of_the_drawn_episodes_one_slot_for_every_follower():
+    from usv_formation.formation import load_formation
+
+    formation = load_formation(os.path.join(ROOT, 'params', 'formations',
+                                            'training_echelons4.yaml'))
+    drawn = {}
+    for shared in ('0.0', '0.5'):
+        config = train.TrainConfig.from_yaml(None, ['num_envs=200', 'slot_fraction=1.0',
+                                                    f'slot_shared_fraction={shared}'])
+        envs = train.TrainingFormation(config, formation, LIMITS, np.random.default_rng(5))
+        envs.reset()
+        drawn[shared] = envs.env.distance.copy(), envs.env.angle.copy()
+    distance, angle = drawn['0.5']
+    one_slot = (np.ptp(distance, axis=1) == 0.0) & (np.ptp(angle, axis=1) == 0.0)
+    assert 70 < one_slot.sum() < 130
+    # The others draw a slot per follower, as without the option, whose draws it leaves.
+    assert (np.ptp(drawn['0.0'][0], axis=1) > 0.0).all()
+    np.testing.assert_array_equal(distance[~one_slot], drawn['0.0'][0][~one_slot])
+    low, high = config.slot_distance_range
+    assert ((distance >= low) & (distance <= high)).all()
+
+
 def test_far_starts_move_a_share_of_the_jittered_followers_further():
     from usv_formation.formation import load_formation
 

@@ -90,6 +90,9 @@ class ChainTuningConfig:
         slot_fraction, slot_distance_range, slot_angle_deg_range: a fraction of the
             episodes gives every follower a required distance (m) and angle (deg) drawn
             uniformly from these ranges.
+        slot_shared_fraction: a fraction of those episodes gives all its followers one
+            drawn slot, as a formation file does; the others draw one per follower
+            (session 47: 0.5 scored as 0 on two seeds, the three feasible misses outside).
         start_jitter_fraction, start_jitter_m, start_heading_jitter_deg,
             start_speed_jitter: a fraction of the episodes moves every follower's start
             within this radius, heading and speed.
@@ -192,6 +195,7 @@ class ChainTuningConfig:
     slot_fraction: float = 0.5
     slot_distance_range: list = field(default_factory=lambda: [28.0, 42.0])
     slot_angle_deg_range: list = field(default_factory=lambda: [120.0, 155.0])
+    slot_shared_fraction: float = 0.0
     start_jitter_fraction: float = 1.0
     start_jitter_m: float = 10.0
     start_heading_jitter_deg: float = 15.0

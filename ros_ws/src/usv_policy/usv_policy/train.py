@@ -124,6 +124,9 @@ class TrainConfig:
             (Table II: 42.43 m and 135 deg), from the formation's start positions, so off
             its slot (paper: 0). Added vessels fly other shapes (30 m and 150 deg in Tables
             III to V) and start away from them.
+        slot_shared_fraction: a fraction of those episodes gives all its followers one
+            drawn slot, as the formations of Tables III to V and every formation file of
+            ours share one slot; the others draw one per follower (paper: 0).
         init_from: path of a checkpoint whose actors, critics and target networks start
             this run instead of a fresh initialisation (paper: ''), for a second curriculum
             stage on another formation; its replay memory, optimiser state and step count
@@ -201,6 +204,7 @@ class TrainConfig:
     slot_fraction: float = 0.0
     slot_distance_range: list = field(default_factory=lambda: [25.0, 50.0])
     slot_angle_deg_range: list = field(default_factory=lambda: [120.0, 165.0])
+    slot_shared_fraction: float = 0.0
     init_from: str = ''
     widen_inputs: bool = False
     frozen_roles: list = field(default_factory=list)
@@ -557,8 +561,15 @@ class TrainingFormation:
         self.env.angle[rows] = self.paper_angle
         rows = rows[self.rng.random(len(rows)) < config.slot_fraction]
         shape = (len(rows), len(self.followers))
-        self.env.distance[rows] = self.rng.uniform(*config.slot_distance_range, shape)
-        self.env.angle[rows] = np.radians(self.rng.uniform(*config.slot_angle_deg_range, shape))
+        distance = self.rng.uniform(*config.slot_distance_range, shape)
+        angle = self.rng.uniform(*config.slot_angle_deg_range, shape)
+        if config.slot_shared_fraction > 0.0:
+            # Drawn only then, so that runs without the option keep their random stream.
+            shared = self.rng.random(len(rows)) < config.slot_shared_fraction
+            distance[shared] = distance[shared, :1]
+            angle[shared] = angle[shared, :1]
+        self.env.distance[rows] = distance
+        self.env.angle[rows] = np.radians(angle)
 
     def _randomize(self, mask):
         self._new_slots(mask)
