@@ -134,10 +134,17 @@ def scored(formation, states, goal, limits, follower):
     return [errors['mean_abs_distance_error_m'], errors['mean_abs_angle_error_deg']]
 
 
-def preview(formation, goal, follower, limits, models, horizons, iterations):
-    """Run the actors, then the preview follower at each horizon; return the scores."""
+def actors_controller(formation, limits, models):
+    """Return the evaluator's controller of ``formation`` with the actor set in ``models``."""
+    return DdpgController(formation, limits, models, model_follower_layout(models))
+
+
+def preview(formation, goal, follower, limits, controller, horizons, iterations):
+    """Run the actors (``controller``), then the preview follower at each horizon.
+
+    Returns the run's steps and the follower's scores: the actors' and each horizon's.
+    """
     index = back_of_chain(formation, follower)
-    controller = DdpgController(formation, limits, models, model_follower_layout(models))
     states = run_formation(formation, goal, controller, limits, STEP_LIMIT, GOAL_TOLERANCE)
     ahead = states[:, formation.topology().followed[index]]
     result = {'steps': len(states) - 1,
@@ -177,18 +184,14 @@ def main(argv=None):
         limits = kinematics.VesselLimits.from_yaml(args.vessels)
         formation = load_formation(args.formation)
         back_of_chain(formation, args.follower)
-        model_follower_layout(args.models)
+        controller = actors_controller(formation, limits, args.models)
     except (OSError, ValueError) as error:
         print(f'preview_horizon: error: {error}', file=sys.stderr)
         return 2
     runs = []
     for goal in args.goal:
-        try:
-            result = preview(formation, goal, args.follower, limits, args.models, horizons,
-                             args.iterations)
-        except (OSError, ValueError) as error:
-            print(f'preview_horizon: error: {error}', file=sys.stderr)
-            return 2
+        result = preview(formation, goal, args.follower, limits, controller, horizons,
+                         args.iterations)
         runs.append({'formation': formation.name, 'goal': list(goal),
                      'follower': args.follower, **result})
         line = ', '.join(f'H={h} {r["errors"][0]:.2f} m {r["errors"][1]:.2f} deg'

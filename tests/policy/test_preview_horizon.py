@@ -32,8 +32,9 @@ def straight_pair(tmp_path, offset_m):
 
 def test_the_preview_follower_closes_on_its_slot_and_stays_in_it(tmp_path):
     formation = load_formation(straight_pair(tmp_path, 8.0))
-    result = preview_horizon.preview(formation, (250.0, 450.0), 'usv1', LIMITS, MODELS, [5],
-                                     30)
+    controller = preview_horizon.actors_controller(formation, LIMITS, MODELS)
+    result = preview_horizon.preview(formation, (250.0, 450.0), 'usv1', LIMITS, controller,
+                                     [5], 30)
     distance_error, angle_error = result['preview']['5']['errors']
     # Started 8 m off, it is in its slot by the bar's half.
     assert distance_error < 0.05 and angle_error < 0.1
@@ -47,6 +48,9 @@ def test_vessels_that_are_not_at_the_back_of_a_chain_are_refused(tmp_path, capsy
         assert preview_horizon.main(['--formation', case2, '--goal', '480,300', '--follower',
                                      follower, '--json', str(out)]) == 2
         assert reason in capsys.readouterr().err
+    assert preview_horizon.main(['--formation', case2, '--goal', '480,300', '--follower',
+                                 'usv3', '--models', str(tmp_path), '--json', str(out)]) == 2
+    assert str(tmp_path) in capsys.readouterr().err
     assert not out.exists()
     for refused in (['--horizon', '0'], ['--iterations', '0']):
         with pytest.raises(SystemExit):
