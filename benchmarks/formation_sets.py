@@ -76,6 +76,15 @@ def summarize_set(runs):
     }
 
 
+def print_outside(misses):
+    """Print one line per follower outside the bar, as :func:`summarize_set` lists them."""
+    for miss in misses:
+        print(f'  outside: {miss["formation"]} {miss["follower"]} -> '
+              f'{miss["goal"][0]:g},{miss["goal"][1]:g}: '
+              f'{miss["mean_abs_distance_error_m"]:.2f} m '
+              f'{miss["mean_abs_angle_error_deg"]:.2f} deg')
+
+
 def main(argv=None):
     """Evaluate every chosen set, print one line per set and its misses, write the JSON."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -103,11 +112,7 @@ def main(argv=None):
               f'{line["min_separation_m"]:.1f} m; time ratio at most '
               f'{line["max_leader_time_ratio"]:.3f}; every goal reached: '
               f'{line["every_goal_reached"]}')
-        for miss in line['outside_bar']:
-            print(f'  outside: {miss["formation"]} {miss["follower"]} -> '
-                  f'{miss["goal"][0]:g},{miss["goal"][1]:g}: '
-                  f'{miss["mean_abs_distance_error_m"]:.2f} m '
-                  f'{miss["mean_abs_angle_error_deg"]:.2f} deg')
+        print_outside(line['outside_bar'])
     os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
     with open(args.json, 'w') as out:
         json.dump({'controller': args.controller, 'models': args.models, 'sets': lines},

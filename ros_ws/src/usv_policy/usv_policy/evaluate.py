@@ -50,9 +50,16 @@ def parse_goal(text):
 def evaluate(formation_paths, goals, controller_name, models_dir, steps, limits,
              goal_tolerance=5.0, follower_layout=None):
     """Run every formation to every goal; return ``(runs, states)`` (JSON rows, arrays)."""
+    return evaluate_formations([load_formation(path) for path in formation_paths], goals,
+                               controller_name, models_dir, steps, limits, goal_tolerance,
+                               follower_layout)
+
+
+def evaluate_formations(formations, goals, controller_name, models_dir, steps, limits,
+                        goal_tolerance=5.0, follower_layout=None):
+    """Run every :class:`Formation` of ``formations`` to every goal, as :func:`evaluate`."""
     runs, trajectories = [], []
-    for path in formation_paths:
-        formation = load_formation(path)
+    for formation in formations:
         if controller_name == 'ddpg':
             layout = follower_layout or model_follower_layout(models_dir)
             controller = DdpgController(formation, limits, models_dir, layout)
