@@ -547,9 +547,16 @@ def assert_same_followers(expected, actual):
 @pytest.mark.parametrize('overrides', [
     (), ('--set', 'alternate_formations=[]'),
     # Stopped at iteration 2, the mean of two iterates goes on with two more.
-    ('--set', 'weight_average_start=1', '--set', 'weight_average_every=1')])
+    ('--set', 'weight_average_start=1', '--set', 'weight_average_every=1'),
+    # The stored hard episodes, and the draws that replay them, go on from the checkpoint.
+    ('--set', 'hard_replay_fraction=0.5', '--set', 'alternate_formations=[]')])
 def test_resume_after_ctrl_c_continues_exactly(tmp_path, monkeypatch, overrides):
     assert tune(tmp_path, 'whole', *overrides) == 0
+    whole = torch.load(tmp_path / 'checkpoints' / 'whole' / 'latest.pt', weights_only=False)
+    stored = sum(0 if state['episodes'] is None else len(state['episodes'][0])
+                 for state in whole['hard_replays'])
+    # Short runs from the shipped actors leave followers outside: there is something to replay.
+    assert (stored > 0) == ('hard_replay_fraction=0.5' in overrides)
     assert tune_interrupted_at_the_third_iteration(tmp_path, monkeypatch, 'split',
                                                    *overrides) == 130
     checkpoint = tmp_path / 'checkpoints' / 'split' / 'latest.pt'
@@ -695,6 +702,8 @@ def test_a_run_of_two_workers_resumes_exactly_and_stops_its_helper_on_ctrl_c(
     ('objective=samples', 'bar_count_weight'),
     (('objective=samples', 'bar_count_weight=0', 'outlier_cap=2'), 'outlier_cap'),
     ('weight_average_start=5', 'weight_average_start'),
+    ('hard_replay_fraction=1', 'hard_replay_fraction'),
+    ('hard_replay_capacity=0', 'hard_replay_capacity'),
     ('weight_average_every=0', 'weight_average_every'),
     # With the default of every 25th iteration no iterate of a 4-iteration run is averaged.
     ('weight_average_start=3', 'weight_average_every'),
@@ -788,6 +797,46 @@ def test_the_bar_window_start_moves_where_each_runs_window_begins():
         pytest.approx((6.0 ** 2 + 3.0 ** 2) / 2))
 
 
+def episodes(rows, first=0):
+    """Return a batch ``(state, distance, angle, goal)``, row ``i`` filled with ``first + i``."""
+    number = torch.arange(float(first), float(first + rows))
+    return (number[:, None, None].expand(rows, 3, 4), number[:, None].expand(rows, 2),
+            number[:, None].expand(rows, 2), number[:, None].expand(rows, 2))
+
+
+def test_hard_episodes_replay_the_last_stored_rows_in_place_of_the_first_drawn():
+    store = chain_tuning.HardEpisodes(capacity=3)
+    rng = np.random.default_rng(0)
+    drawn = episodes(4)
+    batch, fresh = store.mix(drawn, 0.5, rng)
+    assert batch is drawn and fresh.tolist() == [True] * 4
+    store.add(episodes(4, first=10), torch.tensor([True, False, True, True]))
+    store.add(episodes(2, first=20), torch.tensor([False, True]))
+    # Capacity 3: rows 12, 13 and 21 are kept, 10 pushed out.
+    assert len(store) == 3 and store.episodes[3][:, 0].tolist() == [12.0, 13.0, 21.0]
+    batch, fresh = store.mix(episodes(4, first=30), 0.5, rng)
+    assert fresh.tolist() == [False, False, True, True]
+    assert set(batch[0][:2, 0, 0].tolist()) <= {12.0, 13.0, 21.0}
+    assert batch[1][2:, 0].tolist() == [32.0, 33.0]
+    # Never more replayed than stored.
+    assert store.mix(episodes(8), 0.75, rng)[1].tolist() == [False] * 3 + [True] * 5
+
+
+def test_an_episode_is_hard_where_a_follower_in_a_holdable_slot_ends_outside_the_bar():
+    # training_echelons: followers 5 and 6 (third ranks) fail the check at 45 m / 120 deg.
+    rollout, distance, angle = echelon_slots(copies=4)
+    active = torch.ones(11, 4)
+    distance_error, angle_error = torch.zeros(11, 4, 6), torch.zeros(11, 4, 6)
+    angle_error[5:, 0, 1] = math.radians(2.5)   # copy 0: outside over the second half
+    angle_error[:5, 1, 1] = math.radians(30.0)  # copy 1: only before it
+    distance_error[5:, 2, 0] = 0.9              # copy 2: inside
+    distance_error[5:, 3, 5] = 3.0              # copy 3: in a slot no controller holds
+    batch = (None, distance, angle, None)
+    hard = chain_tuning.episodes_outside_bar(rollout, batch, distance_error, angle_error,
+                                             active)
+    assert hard.tolist() == [True, False, False, False]
+
+
 def test_separation_penalty_counts_close_pairs_only():
     config = chain_tuning.ChainTuningConfig(separation_m=10.0, separation_weight=2.0)
     states = torch.zeros(2, 1, 3, 4)
@@ -847,14 +896,22 @@ def test_a_follower_of_angle_weight_zero_counts_by_its_distance_error_alone(obje
     assert float(loss) < float(chain_tuning.chain_loss(distance, angle, active, config))
 
 
+def echelon_slots(copies):
+    """Return a rollout of training_echelons and its slots, the last copy's third ranks wide.
+
+    Every follower is at 30 m / 150 deg, but the last copy's two third ranks at 45 m / 120 deg.
+    """
+    rollout = shipped_rollout(load_formation(ECHELONS))
+    distance = torch.full((copies, 6), 30.0)
+    angle = torch.full((copies, 6), math.radians(150.0))
+    distance[-1, 4:], angle[-1, 4:] = 45.0, math.radians(120.0)
+    return rollout, distance, angle
+
+
 def test_infeasible_slots_are_the_steady_turn_checks():
     # training_echelons' third ranks need 8.8 m/s at 30 m / 150 deg, under the 9 m/s limit;
     # at 45 m / 120 deg they need more, and every other slot stays inside.
-    formation = load_formation(ECHELONS)
-    rollout = shipped_rollout(formation)
-    distance = torch.full((2, 6), 30.0)
-    angle = torch.full((2, 6), math.radians(150.0))
-    distance[1, 4:], angle[1, 4:] = 45.0, math.radians(120.0)
+    rollout, distance, angle = echelon_slots(copies=2)
     within = rollout.slots_within_limits(distance, angle)
     assert within.tolist() == [[True] * 6, [True] * 4 + [False] * 2]
 

@@ -40,7 +40,7 @@ import warnings
 
 import numpy as np
 import torch
-from usv_formation import formation as formation_lib, kinematics, mdp
+from usv_formation import formation as formation_lib, kinematics, mdp, metrics
 from usv_formation.formation import LEFT
 from usv_policy.actor import (EASE_OUT_FIELD, ExportedActor, load_actor, PlanningActor,
                               PlanPredictor, split_state_dict, write_metadata)
@@ -98,6 +98,11 @@ class ChainTuningConfig:
             within this radius, heading and speed.
         far_start_fraction, far_start_scale: a fraction of those episodes multiplies all
             three by ``far_start_scale``.
+        hard_replay_fraction, hard_replay_capacity: that share of each batch's episodes
+            is replayed from the last ``hard_replay_capacity`` drawn episodes of the same
+            formation in which a follower whose slot passes the steady-turn check ended
+            outside the bar (:class:`HardEpisodes`), as prioritised level replay does
+            (Jiang et al. 2021, "Prioritized level replay"); 0: off, every episode drawn.
 
     Objective and optimiser:
         distance_scale_m, angle_scale_deg: the bar's two errors are counted in these units
@@ -202,6 +207,8 @@ class ChainTuningConfig:
     start_speed_jitter: float = 0.0
     far_start_fraction: float = 0.0
     far_start_scale: float = 1.0
+    hard_replay_fraction: float = 0.0
+    hard_replay_capacity: int = 256
     distance_scale_m: float = 1.0
     angle_scale_deg: float = 2.0
     objective: str = 'bar'
@@ -255,6 +262,8 @@ class ChainTuningConfig:
             ('start_jitter_fraction', 0.0 <= self.start_jitter_fraction <= 1.0, 'in [0, 1]'),
             ('far_start_fraction', 0.0 <= self.far_start_fraction <= 1.0, 'in [0, 1]'),
             ('far_start_scale', self.far_start_scale >= 1.0, '>= 1'),
+            ('hard_replay_fraction', 0.0 <= self.hard_replay_fraction < 1.0, 'in [0, 1)'),
+            ('hard_replay_capacity', self.hard_replay_capacity >= 1, '>= 1'),
             ('checkpoint_every', self.checkpoint_every >= 1, '>= 1'),
             ('threads', self.threads >= 1, '>= 1'),
             ('workers', 1 <= self.workers <= self.num_envs, 'in [1, num_envs]'),
@@ -490,6 +499,73 @@ class WeightAverage:
     def load_state_dict(self, state):
         """Go on from :meth:`state_dict`'s ``state``."""
         self.count, self.sums = state['count'], state['sums']
+
+
+class HardEpisodes:
+    """The last ``capacity`` drawn episodes of one formation that left a follower outside.
+
+    Episodes are the tuples of :func:`draw_episodes` (start state, slots, goal), one row
+    each. :meth:`mix` replays stored ones in place of the first rows of a fresh batch,
+    :meth:`add` stores a batch's hard rows. Every worker holds the same store: it draws the
+    same batches and adds the rows flagged over the whole batch (:meth:`WorkerGroup.total`).
+    """
+
+    def __init__(self, capacity):
+        self.capacity = capacity
+        self.episodes = None
+
+    def __len__(self):
+        return 0 if self.episodes is None else len(self.episodes[0])
+
+    def mix(self, batch, fraction, rng):
+        """Return ``(batch, fresh)``: ``batch`` with replayed rows first, and which are new.
+
+        ``round(fraction * rows)`` rows (at most as many as are stored) are drawn with
+        replacement from the store by ``rng``; ``fresh`` ``(rows,)`` marks the others.
+        """
+        rows = len(batch[0])
+        count = min(round(fraction * rows), len(self))
+        fresh = torch.ones(rows, dtype=torch.bool)
+        if count == 0:
+            return batch, fresh
+        picks = torch.as_tensor(rng.integers(len(self), size=count))
+        fresh[:count] = False
+        return tuple(torch.cat([stored[picks], drawn[count:]])
+                     for stored, drawn in zip(self.episodes, batch)), fresh
+
+    def add(self, batch, hard):
+        """Store the rows of ``batch`` where ``hard`` ``(rows,)`` is True, oldest out first."""
+        if not bool(hard.any()):
+            return
+        rows = tuple(tensor[hard] for tensor in batch)
+        if self.episodes is not None:
+            rows = tuple(torch.cat([stored, new]) for stored, new in zip(self.episodes, rows))
+        self.episodes = tuple(tensor[-self.capacity:] for tensor in rows)
+
+    def state_dict(self):
+        """Return the stored episodes, for a checkpoint."""
+        return {'episodes': self.episodes}
+
+    def load_state_dict(self, state):
+        """Go on from :meth:`state_dict`'s ``state``."""
+        self.episodes = state['episodes']
+
+
+def episodes_outside_bar(rollout, batch, distance_error, angle_error, active):
+    """Booleans ``(K,)``: whether a follower of each rollout ended outside the bar.
+
+    The bar's own test (:func:`usv_formation.metrics.inside_bar`: mean absolute errors over
+    the second half of the run) for the followers whose slot passes the steady-turn check;
+    no controller holds the others through a long turn, so they do not make an episode hard.
+    """
+    _, distance, angle, _ = batch
+    window = bar_window(active, 0.5)
+    count = window.sum(0).clamp(min=1.0)
+    with torch.no_grad():
+        mean_distance = (distance_error.abs() * window).sum(0) / count
+        mean_angle = torch.rad2deg((angle_error.abs() * window).sum(0) / count)
+    outside = ((mean_distance > metrics.BAR_DISTANCE_M) | (mean_angle > metrics.BAR_ANGLE_DEG))
+    return (outside & rollout.slots_within_limits(distance, angle)).any(1)
 
 
 def whole_batch(count):
@@ -763,10 +839,8 @@ def chain_loss(distance_error, angle_error, active, config, smooth=1e-3, total=w
     if weight is not None and weight.dim() == 2:
         weight = weight.expand(2, *weight.shape)
     if config.objective == 'bar':
-        if window_start is None:
-            runs = active.sum(0) - 1.0
-            window_start = (runs * config.bar_window_start).floor().long()[None, :]
-        window = counted_samples(active, window_start)
+        window = (bar_window(active, config.bar_window_start) if window_start is None
+                  else counted_samples(active, window_start))
         count = window.sum(0).clamp(min=1.0)
         means = torch.stack([(distance * window).sum(0) / count,
                              (angle * window).sum(0) / count])
@@ -797,6 +871,16 @@ def soft_outside(means, width):
     ``width`` of the bar's edge and small far beyond it.
     """
     return 1.0 - torch.sigmoid((1.0 - means) / width).prod(0)
+
+
+def bar_window(active, fraction):
+    """Weights ``(S + 1, K, 1)``: each copy's active samples from ``fraction`` of its run on.
+
+    A copy's run ends where its leader arrives; ``fraction`` 0.5 is the bar's second half
+    (:func:`usv_formation.metrics.summarize_run`).
+    """
+    runs = active.sum(0) - 1.0
+    return counted_samples(active, (runs * fraction).floor().long()[None, :])
 
 
 def counted_samples(active, first):
@@ -1087,6 +1171,7 @@ def tune(config, checkpoint, group):
                              chain_gradient_scale=config.chain_gradient_scale,
                              leader_ease_out_s=config.leader_ease_out_s)
                 for formation in formations]
+    replays = [HardEpisodes(config.hard_replay_capacity) for _ in formations]
     # (rollout, episodes) per formation; the validation loss is their mean.
     validation = None
     if config.validation_envs and lead:
@@ -1135,6 +1220,8 @@ def tune(config, checkpoint, group):
         best.update(checkpoint['best'])
         if 'weight_average' in checkpoint:
             average.load_state_dict(checkpoint['weight_average'])
+        for replay, state in zip(replays, checkpoint.get('hard_replays', ())):
+            replay.load_state_dict(state)
         if lead:
             print(f'resumed {config.run_name} at iteration {start}', flush=True)
     run_dir = os.path.join(config.checkpoint_dir, config.run_name)
@@ -1152,6 +1239,7 @@ def tune(config, checkpoint, group):
                  'env_rngs': [env.env._rng.bit_generator.state for env in envs],
                  'validations': validations, 'best': best,
                  'weight_average': average.state_dict(),
+                 'hard_replays': [replay.state_dict() for replay in replays],
                  **{role: followers[role].state_dict() for role in FOLLOWER_ROLES}}
         if horizon:
             state['predictors'] = {role: predictors[role].state_dict()
@@ -1169,9 +1257,18 @@ def tune(config, checkpoint, group):
     for iteration in range(start, config.iterations):
         turn = iteration % len(rollouts)
         rollout = rollouts[turn]
-        part = tuple(tensor[rows] for tensor in draw_episodes(envs[turn]))
+        batch = draw_episodes(envs[turn])
+        if config.hard_replay_fraction:
+            batch, fresh = replays[turn].mix(batch, config.hard_replay_fraction, rng)
+        part = tuple(tensor[rows] for tensor in batch)
         loss, distance_error, angle_error, active = batch_loss(rollout, part, config,
                                                                group.total)
+        if config.hard_replay_fraction:
+            # Each worker flags its own rows; their sum is the whole batch's flags.
+            hard = torch.zeros(config.num_envs)
+            hard[rows] = episodes_outside_bar(rollout, part, distance_error, angle_error,
+                                              active).float()
+            replays[turn].add(batch, (group.total(hard) > 0.0) & fresh)
         optimizer.zero_grad()
         if horizon:
             plan_optimizer.zero_grad()
