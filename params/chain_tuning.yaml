@@ -40,6 +40,7 @@ start_heading_jitter_deg: 15.0  # ... and heading
 start_speed_jitter: 0.0     # ... and speed, m/s
 far_start_fraction: 0.3     # share of those rollouts with all three jitters scaled ...
 far_start_scale: 3.0        # ... by this factor
+start_chained_fraction: 0.0  # share of those with each follower moved by its vessel's offset too
 hard_replay_fraction: 0.0   # share of each batch replayed from the formation's last episodes
 hard_replay_capacity: 256   # (this many) that left a follower in a feasible slot outside the bar
 

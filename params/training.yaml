@@ -50,6 +50,7 @@ start_heading_jitter_deg: 30.0  # ... and heading (paper: 0)
 start_speed_jitter: 2.0     # ... and speed, m/s (paper: 0)
 far_start_fraction: 0.0     # share of those episodes with all three jitters scaled ...
 far_start_scale: 1.0        # ... by this factor (paper: no jitter)
+start_chained_fraction: 0.0  # share of those with each follower moved by its vessel's offset too
 slot_fraction: 0.0          # share of episodes whose followers get random slots (paper: 0)
 slot_distance_range: [25.0, 50.0]    # ... required distance drawn from, m
 slot_angle_deg_range: [120.0, 165.0]  # ... required formation angle drawn from, deg

@@ -94,6 +94,45 @@ def test_shared_slots_give_a_share_of_the_drawn_episodes_one_slot_for_every_foll
     assert ((distance >= low) & (distance <= high)).all()
 
 
+def test_chained_starts_move_each_follower_by_the_offsets_of_the_vessels_ahead_too():
+    from usv_formation.formation import load_formation
+
+    formation = load_formation(os.path.join(ROOT, 'params', 'formations',
+                                            'training_echelons4.yaml'))
+    followers = formation.topology().follower_index
+    start = formation.initial_state()[followers, :2]
+    moved = {}
+    for chained in ('0.0', '1.0', '0.5'):
+        config = train.TrainConfig.from_yaml(None, ['num_envs=100', 'start_jitter_fraction=1.0',
+                                                    'start_jitter_m=10.0',
+                                                    f'start_chained_fraction={chained}'])
+        envs = train.TrainingFormation(config, formation, LIMITS, np.random.default_rng(5))
+        envs.reset()
+        moved[chained] = envs.env.state[:, followers, :2] - start
+    # The own offsets are drawn before the option's draw, so they are the unchained ones.
+    own, total = moved['0.0'], moved['1.0']
+    ahead = {'usv3': 'usv1', 'usv5': 'usv3', 'usv7': 'usv5', 'usv4': 'usv2', 'usv6': 'usv4',
+             'usv8': 'usv6'}
+    column = {formation.vessels[i].id: j for j, i in enumerate(followers)}
+    for vessel_id in ('usv1', 'usv2'):
+        np.testing.assert_allclose(total[:, column[vessel_id]], own[:, column[vessel_id]])
+    for vessel_id, followed in ahead.items():
+        np.testing.assert_allclose(total[:, column[vessel_id]],
+                                   own[:, column[vessel_id]] + total[:, column[followed]])
+    chained = ~np.isclose(moved['0.5'], own).all(axis=(1, 2))
+    assert 30 < chained.sum() < 70
+    np.testing.assert_allclose(moved['0.5'][chained], total[chained])
+    # Far starts are not chained.
+    config = train.TrainConfig.from_yaml(None, ['num_envs=100', 'start_jitter_fraction=1.0',
+                                                'start_jitter_m=10.0', 'far_start_fraction=1.0',
+                                                'far_start_scale=3.0',
+                                                'start_chained_fraction=1.0'])
+    envs = train.TrainingFormation(config, formation, LIMITS, np.random.default_rng(5))
+    envs.reset()
+    far = envs.env.state[:, followers, :2] - start
+    assert np.hypot(*np.moveaxis(far, -1, 0)).max() <= 30.0
+
+
 def test_far_starts_move_a_share_of_the_jittered_followers_further():
     from usv_formation.formation import load_formation
 

@@ -98,6 +98,9 @@ class ChainTuningConfig:
             within this radius, heading and speed.
         far_start_fraction, far_start_scale: a fraction of those episodes multiplies all
             three by ``far_start_scale``.
+        start_chained_fraction: a fraction of those episodes that are not far ones moves
+            each follower by the offset of the vessel it follows as well as by its own, so
+            that a whole chain can start off with its first rank.
         hard_replay_fraction, hard_replay_capacity: that share of each batch's episodes
             is replayed from the last ``hard_replay_capacity`` drawn episodes of the same
             formation in which a follower whose slot passes the steady-turn check ended
@@ -207,6 +210,7 @@ class ChainTuningConfig:
     start_speed_jitter: float = 0.0
     far_start_fraction: float = 0.0
     far_start_scale: float = 1.0
+    start_chained_fraction: float = 0.0
     hard_replay_fraction: float = 0.0
     hard_replay_capacity: int = 256
     distance_scale_m: float = 1.0
@@ -262,6 +266,8 @@ class ChainTuningConfig:
             ('start_jitter_fraction', 0.0 <= self.start_jitter_fraction <= 1.0, 'in [0, 1]'),
             ('far_start_fraction', 0.0 <= self.far_start_fraction <= 1.0, 'in [0, 1]'),
             ('far_start_scale', self.far_start_scale >= 1.0, '>= 1'),
+            ('start_chained_fraction', 0.0 <= self.start_chained_fraction <= 1.0,
+             'in [0, 1]'),
             ('hard_replay_fraction', 0.0 <= self.hard_replay_fraction < 1.0, 'in [0, 1)'),
             ('hard_replay_capacity', self.hard_replay_capacity >= 1, '>= 1'),
             ('checkpoint_every', self.checkpoint_every >= 1, '>= 1'),

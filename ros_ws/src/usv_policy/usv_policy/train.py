@@ -118,6 +118,11 @@ class TrainConfig:
             episodes multiplies all three by ``far_start_scale`` (paper: 0), so that a few
             rollouts start far from the shape (followers crossing each other's paths to
             their slots) while most start near it, as a formation mostly flies.
+        start_chained_fraction: a fraction of those episodes that are not far ones moves
+            each follower by the offset of the vessel it follows as well as by its own, so
+            that the offsets add up down a chain, as where every vessel takes station off
+            the vessel ahead as that one starts (paper: 0; otherwise each is moved off its
+            own start alone).
         slot_fraction, slot_distance_range, slot_angle_deg_range: a fraction
             ``slot_fraction`` of the episodes gives each follower a required distance and
             angle drawn uniformly from these ranges instead of the training formation's
@@ -201,6 +206,7 @@ class TrainConfig:
     start_speed_jitter: float = 0.0
     far_start_fraction: float = 0.0
     far_start_scale: float = 1.0
+    start_chained_fraction: float = 0.0
     slot_fraction: float = 0.0
     slot_distance_range: list = field(default_factory=lambda: [25.0, 50.0])
     slot_angle_deg_range: list = field(default_factory=lambda: [120.0, 165.0])
@@ -518,6 +524,11 @@ class TrainingFormation:
         # followed_by[i, j] = 1 where follower j follows follower i (option team_weight).
         self.followed_by = (topology.followed[self.followers][None, :]
                             == self.followers[:, None]).astype(float)
+        # Column of the vessel each follower follows among the followers (-1: the leader);
+        # the followers are in topological order, so the vessel ahead's column comes first.
+        column = {vessel: j for j, vessel in enumerate(self.followers)}
+        self.followed_column = np.array([column.get(m, -1)
+                                         for m in topology.followed[self.followers]])
         self.bounds = kinematics.action_bounds(topology.is_leader, limits)
         self.num_vessels = len(formation.vessels)
         self.paper_distance = self.env.distance[0].copy()
@@ -537,9 +548,19 @@ class TrainingFormation:
             scale = np.where(far, config.far_start_scale, 1.0)
         radius = scale * config.start_jitter_m * np.sqrt(self.rng.random(shape))
         direction = self.rng.uniform(-np.pi, np.pi, shape)
+        offset = np.stack([radius * np.cos(direction), radius * np.sin(direction)], axis=-1)
+        if config.start_chained_fraction > 0.0:
+            # Drawn only then, so that runs without the option keep their random stream.
+            chained = self.rng.random(count) < config.start_chained_fraction
+            if config.far_start_fraction > 0.0:
+                # Far offsets summed down a chain of four would put its last 120 m off.
+                chained &= ~far[:, 0]
+            for j, ahead in enumerate(self.followed_column):
+                if ahead >= 0:
+                    offset[chained, j] += offset[chained, ahead]
         state = self.env.state[chosen][:, self.followers]
-        state[..., kinematics.X] += radius * np.cos(direction)
-        state[..., kinematics.Y] += radius * np.sin(direction)
+        state[..., kinematics.X] += offset[..., 0]
+        state[..., kinematics.Y] += offset[..., 1]
         state[..., kinematics.HEADING] += scale * np.radians(config.start_heading_jitter_deg) \
             * self.rng.uniform(-1.0, 1.0, shape)
         state[..., kinematics.SPEED] += scale * config.start_speed_jitter \
