@@ -7,7 +7,7 @@ import os
 from _benchmarks import load_benchmark
 import numpy as np
 import pytest
-from usv_formation import geometry, kinematics
+from usv_formation import geometry, kinematics, metrics
 from usv_policy.evaluate import evaluate_formations
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -17,15 +17,9 @@ LIMITS = kinematics.VesselLimits.from_yaml(os.path.join(ROOT, 'params', 'vessels
 
 def start_errors(formation):
     """Return each follower's start distance (m) and angle (rad) errors, by id."""
-    state = {v.id: v for v in formation.vessels}
-    errors = {}
-    for vessel in formation.followers:
-        ahead = state[vessel.follow]
-        distance = geometry.formation_distance(vessel.x, vessel.y, ahead.x, ahead.y)
-        angle = geometry.formation_angle(vessel.x, vessel.y, ahead.x, ahead.y, ahead.heading,
-                                         1.0 if vessel.role == 'left' else -1.0)
-        errors[vessel.id] = (distance - vessel.distance, angle - vessel.angle)
-    return errors
+    distance_error, angle_error = metrics.follower_errors(formation, formation.initial_state())
+    return {vessel.id: (d, a) for vessel, d, a
+            in zip(formation.followers, distance_error, angle_error)}
 
 
 def test_only_the_first_ranks_start_off_their_slots():
