@@ -100,12 +100,14 @@ class ChainTuningConfig:
             three by ``far_start_scale``.
         start_chained_fraction: a fraction of those episodes that are not far ones moves
             each follower by the offset of the vessel it follows as well as by its own, so
-            that a whole chain can start off with its first rank.
+            that a whole chain can start off with its first rank (session 48: 0.5 scored
+            as 0 on two seeds).
         hard_replay_fraction, hard_replay_capacity: that share of each batch's episodes
             is replayed from the last ``hard_replay_capacity`` drawn episodes of the same
             formation in which a follower whose slot passes the steady-turn check ended
             outside the bar (:class:`HardEpisodes`), as prioritised level replay does
-            (Jiang et al. 2021, "Prioritized level replay"); 0: off, every episode drawn.
+            (Jiang et al. 2021, "Prioritized level replay"); 0: off, every episode drawn
+            (session 48: 0.25 scored as 0 on two seeds, with higher mean errors).
 
     Objective and optimiser:
         distance_scale_m, angle_scale_deg: the bar's two errors are counted in these units
