@@ -572,7 +572,7 @@ def episodes_outside_bar(rollout, batch, distance_error, angle_error, active):
     with torch.no_grad():
         mean_distance = (distance_error.abs() * window).sum(0) / count
         mean_angle = torch.rad2deg((angle_error.abs() * window).sum(0) / count)
-    outside = ((mean_distance > metrics.BAR_DISTANCE_M) | (mean_angle > metrics.BAR_ANGLE_DEG))
+    outside = (mean_distance > metrics.BAR_DISTANCE_M) | (mean_angle > metrics.BAR_ANGLE_DEG)
     return (outside & rollout.slots_within_limits(distance, angle)).any(1)
 
 
