@@ -34,6 +34,7 @@ slot_fraction: 0.3         # share of rollouts whose followers get random slots 
 slot_distance_range: [25.0, 45.0]    # ... distance drawn from, m
 slot_angle_deg_range: [120.0, 170.0]  # ... formation angle drawn from, deg
 slot_shared_fraction: 0.0   # share of those with one drawn slot for every follower
+slot_start_fraction: 0.0   # share of those with every follower started in its drawn slot
 start_jitter_fraction: 1.0  # share of rollouts with every follower moved off its start ...
 start_jitter_m: 10.0        # ... uniformly within this radius, m
 start_heading_jitter_deg: 15.0  # ... and heading

@@ -94,6 +94,39 @@ def test_shared_slots_give_a_share_of_the_drawn_episodes_one_slot_for_every_foll
     assert ((distance >= low) & (distance <= high)).all()
 
 
+def test_slot_starts_put_a_share_of_the_drawn_episodes_in_their_slots_rank_by_rank():
+    from usv_formation.formation import load_formation
+    from usv_formation.geometry import formation_angle, formation_distance
+
+    formation = load_formation(os.path.join(ROOT, 'params', 'formations',
+                                            'training_echelons4.yaml'))
+    topology = formation.topology()
+    followers = topology.follower_index
+    config = train.TrainConfig.from_yaml(None, ['num_envs=200', 'slot_fraction=1.0',
+                                                'slot_start_fraction=0.5'])
+    envs = train.TrainingFormation(config, formation, LIMITS, np.random.default_rng(5))
+    envs.reset()
+    state = envs.env.state
+    own, ahead = state[:, followers], state[:, topology.followed[followers]]
+    x, y, heading = kinematics.X, kinematics.Y, kinematics.HEADING
+    distance = formation_distance(own[..., x], own[..., y], ahead[..., x], ahead[..., y])
+    angle = formation_angle(own[..., x], own[..., y], ahead[..., x], ahead[..., y],
+                            ahead[..., heading], topology.side[followers])
+    in_slot = (np.isclose(distance, envs.env.distance, atol=1e-9).all(axis=1)
+               & np.isclose(angle, envs.env.angle, atol=1e-9).all(axis=1))
+    assert 70 < in_slot.sum() < 130
+    # The others start where the file starts them, off the drawn slots.
+    start = formation.initial_state()
+    np.testing.assert_array_equal(state[~in_slot], np.broadcast_to(
+        start, state[~in_slot].shape))
+    np.testing.assert_array_equal(envs.env.previous_state, state)
+    # The leader and the followers' headings and speeds are the file's in every copy.
+    moved = [kinematics.HEADING, kinematics.SPEED]
+    np.testing.assert_array_equal(state[..., moved],
+                                  np.broadcast_to(start[:, moved], state[..., moved].shape))
+    np.testing.assert_array_equal(state[:, 0], np.broadcast_to(start[0], state[:, 0].shape))
+
+
 def test_chained_starts_move_each_follower_by_the_offsets_of_the_vessels_ahead_too():
     from usv_formation.formation import load_formation
 

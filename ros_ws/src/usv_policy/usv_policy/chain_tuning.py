@@ -93,6 +93,9 @@ class ChainTuningConfig:
         slot_shared_fraction: a fraction of those episodes gives all its followers one
             drawn slot, as a formation file does; the others draw one per follower
             (session 47: 0.5 scored as 0 on two seeds, the three feasible misses outside).
+        slot_start_fraction: a fraction of those episodes starts each follower in its drawn
+            slot, rank by rank from the leader, before the start jitter; the others start
+            from the formation's start positions, off the drawn slots.
         start_jitter_fraction, start_jitter_m, start_heading_jitter_deg,
             start_speed_jitter: a fraction of the episodes moves every follower's start
             within this radius, heading and speed.
@@ -206,6 +209,7 @@ class ChainTuningConfig:
     slot_distance_range: list = field(default_factory=lambda: [28.0, 42.0])
     slot_angle_deg_range: list = field(default_factory=lambda: [120.0, 155.0])
     slot_shared_fraction: float = 0.0
+    slot_start_fraction: float = 0.0
     start_jitter_fraction: float = 1.0
     start_jitter_m: float = 10.0
     start_heading_jitter_deg: float = 15.0
@@ -265,6 +269,7 @@ class ChainTuningConfig:
             ('distance_scale_m', self.distance_scale_m > 0.0, '> 0'),
             ('angle_scale_deg', self.angle_scale_deg > 0.0, '> 0'),
             ('slot_fraction', 0.0 <= self.slot_fraction <= 1.0, 'in [0, 1]'),
+            ('slot_start_fraction', 0.0 <= self.slot_start_fraction <= 1.0, 'in [0, 1]'),
             ('start_jitter_fraction', 0.0 <= self.start_jitter_fraction <= 1.0, 'in [0, 1]'),
             ('far_start_fraction', 0.0 <= self.far_start_fraction <= 1.0, 'in [0, 1]'),
             ('far_start_scale', self.far_start_scale >= 1.0, '>= 1'),

@@ -39,6 +39,7 @@ from torch import nn
 from usv_formation import formation as formation_lib, kinematics, mdp
 from usv_formation.angles import wrap_angle
 from usv_formation.batch_env import BatchFormationEnv, EpisodeConfig
+from usv_formation.geometry import slot_position
 import yaml
 
 ROLES = ('leader', 'left', 'right')
@@ -132,6 +133,10 @@ class TrainConfig:
         slot_shared_fraction: a fraction of those episodes gives all its followers one
             drawn slot, as the formations of Tables III to V and every formation file of
             ours share one slot; the others draw one per follower (paper: 0).
+        slot_start_fraction: a fraction of those episodes starts each follower in its drawn
+            slot around the vessel it follows as that one starts, rank by rank from the
+            leader, before the start jitter (paper: 0; otherwise the drawn slots start from
+            the formation's start positions, so the deeper a follower, the further off).
         init_from: path of a checkpoint whose actors, critics and target networks start
             this run instead of a fresh initialisation (paper: ''), for a second curriculum
             stage on another formation; its replay memory, optimiser state and step count
@@ -211,6 +216,7 @@ class TrainConfig:
     slot_distance_range: list = field(default_factory=lambda: [25.0, 50.0])
     slot_angle_deg_range: list = field(default_factory=lambda: [120.0, 165.0])
     slot_shared_fraction: float = 0.0
+    slot_start_fraction: float = 0.0
     init_from: str = ''
     widen_inputs: bool = False
     frozen_roles: list = field(default_factory=list)
@@ -519,8 +525,9 @@ class TrainingFormation:
             seed=int(rng.integers(2**31)))
         topology = formation.topology()
         self.followers = topology.follower_index
-        side = topology.side[self.followers]
-        self.follower_role = np.where(side > 0, LEFT, RIGHT)
+        self.side = topology.side[self.followers]
+        self.followed = topology.followed[self.followers]
+        self.follower_role = np.where(self.side > 0, LEFT, RIGHT)
         # followed_by[i, j] = 1 where follower j follows follower i (option team_weight).
         self.followed_by = (topology.followed[self.followers][None, :]
                             == self.followers[:, None]).astype(float)
@@ -591,6 +598,22 @@ class TrainingFormation:
             angle[shared] = angle[shared, :1]
         self.env.distance[rows] = distance
         self.env.angle[rows] = np.radians(angle)
+        if config.slot_start_fraction > 0.0:
+            self._start_in_slots(rows[self.rng.random(len(rows)) < config.slot_start_fraction])
+
+    def _start_in_slots(self, rows):
+        """Start the followers of the copies ``rows`` in their slots (``slot_start_fraction``)."""
+        state = self.env.state[rows]
+        for j, vessel in enumerate(self.followers):
+            # In topological order, so the vessel ahead is already in its own slot.
+            ahead = state[:, self.followed[j]]
+            x, y = slot_position(ahead[:, kinematics.X], ahead[:, kinematics.Y],
+                                 ahead[:, kinematics.HEADING], self.side[j],
+                                 self.env.distance[rows, j], self.env.angle[rows, j])
+            state[:, vessel, kinematics.X] = x
+            state[:, vessel, kinematics.Y] = y
+        self.env.state[rows] = state
+        self.env.previous_state[rows] = state
 
     def _randomize(self, mask):
         self._new_slots(mask)
