@@ -11,6 +11,7 @@ follower_layout: relative_plan_slot_followed_plan  # widens the source ('relativ
                            # leader plan, the follower's own slot and the followed vessel's plan
                            # (the leader's, or a follower's prediction of its own turns); '': keep
 added_input_scale: 10.0    # input gain of the widened plan inputs (rad/s: 0.07 -> 0.7)
+slot_input_gain: 1.0       # factor on the slot inputs' gains, their weights divided by it
 leader_ease_out_s: 24.0    # s: the leader's turn rate ramps down to 0 over this time at the
                            # end of its turns (usv_formation.mdp.ease_out_of_turn) in the
                            # rollouts, and its exported leader.json says so; 0: the paper's

@@ -20,7 +20,7 @@ import torch
 from usv_formation import kinematics, mdp, metrics
 from usv_formation.formation import load_formation
 from usv_policy import chain_tuning, report
-from usv_policy.actor import (ExportedActor, load_actor, load_actors, PlanPredictor,
+from usv_policy.actor import (Actor, ExportedActor, load_actor, load_actors, PlanPredictor,
                               split_state_dict)
 from usv_policy.rollout import DdpgController, run_formation
 
@@ -313,6 +313,24 @@ def test_widened_slot_inputs_start_silent_at_order_one_gains(relative_models):
     with torch.no_grad():
         np.testing.assert_array_equal(widened(inputs).numpy(),
                                       source.module(observation).numpy())
+
+
+def test_a_slot_input_gain_keeps_the_function_and_scales_the_slot_inputs(relative_models):
+    source = load_actor(relative_models, 'left', 'relative', LIMITS)
+    plain = chain_tuning.trainable_actor(source, 'relative_plan_slot', 10.0)
+    with torch.no_grad():
+        # Slot weights of a tuned actor, so that the division has something to divide.
+        plain.net[0].weight[:, -2:] = torch.randn(plain.net[0].weight.shape[0], 2)
+    tuned = Actor(source.path, source.metadata, mdp.follower_layout('relative_plan_slot'),
+                  plain)
+    gained = chain_tuning.trainable_actor(tuned, None, 10.0, slot_input_gain=10.0)
+    assert gained.obs_scale[-2:].tolist() == pytest.approx([1 / 3.0, 10 / math.pi])
+    assert torch.equal(gained.obs_scale[:-2], plain.obs_scale[:-2])
+    inputs = torch.cat([torch.randn(5, 7), torch.randn(5, mdp.PLAN_HORIZON) * 0.05,
+                        torch.tensor([[35.0, 2.6]]).expand(5, 2)], 1)
+    with torch.no_grad():
+        np.testing.assert_allclose(gained(inputs).numpy(), plain(inputs).numpy(), atol=1e-6)
+        assert not torch.equal(gained.net[0].weight, plain.net[0].weight)
 
 
 def training_batch(config, num_envs, seed):
@@ -704,6 +722,7 @@ def test_a_run_of_two_workers_resumes_exactly_and_stops_its_helper_on_ctrl_c(
     ('weight_average_start=5', 'weight_average_start'),
     ('hard_replay_fraction=1', 'hard_replay_fraction'),
     ('hard_replay_capacity=0', 'hard_replay_capacity'),
+    ('slot_input_gain=0', 'slot_input_gain'),
     ('weight_average_every=0', 'weight_average_every'),
     # With the default of every 25th iteration no iterate of a 4-iteration run is averaged.
     ('weight_average_start=3', 'weight_average_every'),

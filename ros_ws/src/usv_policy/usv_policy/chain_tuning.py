@@ -72,6 +72,9 @@ class ChainTuningConfig:
             units in each of its two hidden layers), by its own Adam at ``plan_lr`` on
             :meth:`ChainRollout.plan_loss`, and exports it in the follower files (``plan``);
             it goes on from the source's where the source files have one.
+        slot_input_gain: a factor on the input gains of the slot's distance and angle,
+            with their weights divided by it, so that the source's function is kept and
+            only the rate at which the actors learn to respond to the slot changes (1: off).
         leader_ease_out_s: the ease-out time (s) of the leader's turns
             (:func:`usv_formation.mdp.ease_out_of_turn`) in the rollouts, written into the
             exported ``leader.json`` (``ease_out_s``) so that the nodes and the evaluator
@@ -197,6 +200,7 @@ class ChainTuningConfig:
     export_dir: str = 'models'
     follower_layout: str = ''
     added_input_scale: float = 10.0
+    slot_input_gain: float = 1.0
     leader_ease_out_s: float = 0.0
     formation: str = 'params/formations/training_deep.yaml'
     alternate_formations: list = field(default_factory=list)
@@ -302,6 +306,7 @@ class ChainTuningConfig:
              or self.follower_layout in mdp.FOLLOWER_LAYOUTS,
              f"'' or one of {sorted(mdp.FOLLOWER_LAYOUTS)}"),
             ('added_input_scale', self.added_input_scale > 0.0, '> 0'),
+            ('slot_input_gain', self.slot_input_gain > 0.0, '> 0'),
             ('leader_ease_out_s', 0.0 <= self.leader_ease_out_s < math.inf, 'finite and >= 0'),
             ('plan_lr', self.plan_lr > 0.0, '> 0'),
             ('plan_hidden', self.plan_hidden >= 1, '>= 1'),
@@ -423,13 +428,15 @@ def follower_observation(state_n, state_m, side, distance_req, angle_req, format
 SLOT_INPUT_SCALES = {'required_distance_m': 1.0 / 30.0, 'required_angle_rad': 1.0 / math.pi}
 
 
-def trainable_actor(actor, layout=None, added_input_scale=1.0):
+def trainable_actor(actor, layout=None, added_input_scale=1.0, slot_input_gain=1.0):
     """Return an eager, trainable :class:`ExportedActor` equal to a loaded actor's module.
 
     With ``layout`` (a name) whose fields extend the actor's, the first layer is widened by
     zero weights for the added inputs, scaled by ``added_input_scale`` (the slot fields by
     :data:`SLOT_INPUT_SCALES`): the module computes what the source did until training moves
-    those weights.
+    those weights. ``slot_input_gain`` multiplies the slot fields' input gains and divides
+    their weights, so the module computes the same function while Adam, whose steps do not
+    scale with an input's size, moves its response to the slot that many times faster.
 
     Raises:
         ValueError: ``layout`` does not start with the actor's fields.
@@ -449,6 +456,13 @@ def trainable_actor(actor, layout=None, added_input_scale=1.0):
             [weight, weight.new_zeros(weight.shape[0], len(fields) - old)], dim=1)
         state['obs_scale'] = torch.cat([state['obs_scale'], state['obs_scale'].new_tensor(
             [SLOT_INPUT_SCALES.get(name, added_input_scale) for name in fields[old:]])])
+    fields = mdp.follower_layout(layout or actor.layout.name).fields
+    if slot_input_gain != 1.0 and set(SLOT_INPUT_SCALES) <= set(fields):
+        columns = [fields.index(name) for name in SLOT_INPUT_SCALES]
+        state = dict(state, obs_scale=state['obs_scale'].clone(),
+                     **{'net.0.weight': state['net.0.weight'].clone()})
+        state['obs_scale'][columns] *= slot_input_gain
+        state['net.0.weight'][:, columns] /= slot_input_gain
     module = ExportedActor.from_state_dict(
         state, actor.layout.fields.index(feedforward) if feedforward else -1)
     module.train()
@@ -1160,7 +1174,8 @@ def tune(config, checkpoint, group):
     leader = load_actor(config.init_from, 'leader', source_layout, limits).module
     sources = {role: load_actor(config.init_from, role, source_layout, limits)
                for role in FOLLOWER_ROLES}
-    followers = {role: trainable_actor(sources[role], layout, config.added_input_scale)
+    followers = {role: trainable_actor(sources[role], layout, config.added_input_scale,
+                                       config.slot_input_gain)
                  for role in FOLLOWER_ROLES}
     parameters = [p for role in FOLLOWER_ROLES for p in followers[role].parameters()]
     optimizer = torch.optim.Adam(parameters, lr=config.lr)
