@@ -22,10 +22,13 @@ leader_ease_out_s: 24.0    # s: the leader's turn rate ramps down to 0 over this
 # Episodes, drawn by the DDPG trainer's env (the names of TrainConfig's fields)
 formation: params/formations/training_diamond.yaml  # diamond8's chains at the training slots
 alternate_formations: [params/formations/training_echelons.yaml,
-                       params/formations/training_echelons4.yaml]
+                       params/formations/training_echelons4.yaml,
+                       params/formations/training_outward_echelons4.yaml]
                            # rolled out in turn with it, one per iteration (session 28:
                            # same-side chains of three; session 41: and of four, 2 followers
-                           # in feasible slots outside from make train, 5 without them)
+                           # in feasible slots outside from make train, 5 without them;
+                           # session 49: and of four with the first ranks started outward,
+                           # 434 and 432 past the corners on seeds 3 and 1, 1 and 2 outside)
 vessels: params/vessels.yaml
 num_envs: 32               # rollouts per gradient step
 max_steps: 90              # samples per rollout (a copy stops counting where its leader arrives)
