@@ -1,8 +1,10 @@
 """benchmarks/chain_iteration_cost.py: its report, and its refusals."""
 
 import json
+import os
 
-from _benchmarks import load_benchmark
+from _benchmarks import load_benchmark, ROOT
+from usv_policy.chain_tuning import ChainTuningConfig
 
 chain_iteration_cost = load_benchmark('chain_iteration_cost')
 
@@ -14,7 +16,10 @@ def test_the_tiny_variant_builds_the_same_graph_and_the_report_says_so(tmp_path)
     report = json.loads(out.read_text())
     (row,) = report['results']
     assert row['num_envs'] == 2
-    formations = {'training_diamond.yaml', 'training_echelons.yaml', 'training_echelons4.yaml'}
+    # Every formation of the recipe, each with its own graph.
+    recipe = ChainTuningConfig.from_yaml(os.path.join(ROOT, 'params', 'chain_tuning.yaml'))
+    formations = {os.path.basename(path)
+                  for path in (recipe.formation, *recipe.alternate_formations)}
     assert set(row['actors']['nodes']) == formations
     # Same graph, only the products shrink: the overhead measurement rests on this.
     assert row['tiny_hidden']['nodes'] == row['actors']['nodes']
