@@ -529,13 +529,11 @@ class TrainingFormation:
         self.followed = topology.followed[self.followers]
         self.follower_role = np.where(self.side > 0, LEFT, RIGHT)
         # followed_by[i, j] = 1 where follower j follows follower i (option team_weight).
-        self.followed_by = (topology.followed[self.followers][None, :]
-                            == self.followers[:, None]).astype(float)
+        self.followed_by = (self.followed[None, :] == self.followers[:, None]).astype(float)
         # Column of the vessel each follower follows among the followers (-1: the leader);
         # the followers are in topological order, so the vessel ahead's column comes first.
         column = {vessel: j for j, vessel in enumerate(self.followers)}
-        self.followed_column = np.array([column.get(m, -1)
-                                         for m in topology.followed[self.followers]])
+        self.followed_column = np.array([column.get(m, -1) for m in self.followed])
         self.bounds = kinematics.action_bounds(topology.is_leader, limits)
         self.num_vessels = len(formation.vessels)
         self.paper_distance = self.env.distance[0].copy()
