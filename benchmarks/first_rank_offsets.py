@@ -22,7 +22,7 @@ import math
 import os
 import sys
 
-from formation_sets import ALL_GOALS, print_outside, STEP_LIMIT
+from formation_sets import ALL_GOALS, followers_beyond_limits, print_outside, STEP_LIMIT
 from torch_report import write_report
 from usv_formation import kinematics, metrics
 from usv_formation.formation import (LEADER, LEFT_ROLE, make_formation, RIGHT_ROLE,
@@ -65,9 +65,7 @@ def summarize_slot(formations, runs, limits):
     Followers whose slot fails the steady-turn check (no controller holds it through a long
     turn) are counted apart, not among the feasible ones.
     """
-    beyond = {formation.name: {vessel_id for vessel_id, _, _
-                               in formation.slots_beyond_limits(limits)}
-              for formation in formations}
+    beyond = followers_beyond_limits(formations, limits)
     feasible, outside = 0, []
     for run in runs:
         for vessel_id, errors in run['followers'].items():
@@ -77,7 +75,7 @@ def summarize_slot(formations, runs, limits):
             if not metrics.inside_bar(errors['mean_abs_distance_error_m'],
                                       errors['mean_abs_angle_error_deg']):
                 outside.append({'formation': run['formation'], 'goal': run['goal'],
-                                'follower': vessel_id, **errors})
+                                'follower': vessel_id, **errors, 'slot_within_limits': True})
     return {
         'runs': len(runs),
         'followers_beyond_limits': sum(len(run['followers']) for run in runs) - feasible,

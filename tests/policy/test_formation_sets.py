@@ -30,23 +30,49 @@ def test_the_report_counts_the_evaluators_runs(tmp_path):
                     list(formation_sets.CORNER_GOALS), 'ddpg', MODELS,
                     formation_sets.STEP_LIMIT, LIMITS)[0]
     line = report['sets']['corner']
-    assert line == formation_sets.summarize_set(runs)
+    beyond = formation_sets.followers_beyond_limits(
+        [load_formation(path) for path in formation_sets.formation_paths('corner')], LIMITS)
+    assert line == formation_sets.summarize_set(runs, beyond)
     # case1 to case4 have 2, 3, 5 and 6 followers, four goals each.
     assert (line['runs'], line['followers']) == (16, 64)
     assert line['followers_inside_bar'] + len(line['outside_bar']) == 64
 
 
+def two_follower_run(angle_errors_deg):
+    return {'formation': 'f', 'goal': [1.0, 2.0], 'reached': True, 'leader_time_ratio': 1.01,
+            'min_separation_m': 12.0, 'followers': {
+                vessel: {'mean_abs_distance_error_m': 0.5, 'mean_abs_angle_error_deg': angle}
+                for vessel, angle in zip(('usv1', 'usv2'), angle_errors_deg)}}
+
+
 def test_a_missed_follower_is_listed_with_its_errors():
-    run = {'formation': 'f', 'goal': [1.0, 2.0], 'reached': True, 'leader_time_ratio': 1.01,
-           'min_separation_m': 12.0, 'followers': {
-               'usv1': {'mean_abs_distance_error_m': 0.5, 'mean_abs_angle_error_deg': 1.0},
-               'usv2': {'mean_abs_distance_error_m': 0.5, 'mean_abs_angle_error_deg': 2.5}}}
-    line = formation_sets.summarize_set([run])
+    line = formation_sets.summarize_set([two_follower_run((1.0, 2.5))], {'f': set()})
     assert line['followers_inside_bar'] == 1
     assert line['outside_bar'] == [{'formation': 'f', 'goal': [1.0, 2.0], 'follower': 'usv2',
                                     'mean_abs_distance_error_m': 0.5,
-                                    'mean_abs_angle_error_deg': 2.5}]
+                                    'mean_abs_angle_error_deg': 2.5,
+                                    'slot_within_limits': True}]
     assert line['mean_abs_angle_error_deg'] == pytest.approx(1.75)
+    assert (line['feasible_followers'], line['feasible_outside_bar']) == (2, 1)
+    assert line['largest_feasible_bar_share'] == pytest.approx(1.25)
+
+
+def test_a_slot_beyond_the_limits_is_marked_and_left_out_of_the_feasible_figures():
+    line = formation_sets.summarize_set([two_follower_run((1.9, 2.5))], {'f': {'usv2'}})
+    assert [miss['slot_within_limits'] for miss in line['outside_bar']] == [False]
+    assert (line['feasible_followers'], line['feasible_outside_bar']) == (1, 0)
+    # usv1 is inside, at 0.95 of the bar on its angle: near the edge.
+    assert line['feasible_near_edge'] == 1
+    assert line['largest_feasible_bar_share'] == pytest.approx(0.95)
+
+
+def test_the_sums_past_the_corners_leave_the_corner_set_out(capsys):
+    far = formation_sets.summarize_set([two_follower_run((1.95, 2.5))], {'f': set()})
+    near = formation_sets.summarize_set([two_follower_run((0.2, 0.4))], {'f': set()})
+    formation_sets.print_past_corners({'corner': far, 'held-out': near, 'unseen': far})
+    assert capsys.readouterr().out == (
+        'past the corners: 3 of 4 followers inside; of 4 in feasible slots 1 outside and 1 inside '
+        'past 0.9 of the bar; largest error 1.250 of the bar\n')
 
 
 def test_a_missing_models_directory_is_an_error_that_names_it(tmp_path, capsys):
