@@ -2,7 +2,7 @@
 
 import math
 
-from _paths import formation_file
+from _paths import formation_file, VESSELS
 import numpy as np
 import pytest
 from usv_formation.formation import (CORNER_GOALS, FormationError, load_formation,
@@ -259,6 +259,28 @@ def test_held_out_formations_start_every_follower_nine_to_eleven_metres_off_its_
 @pytest.mark.parametrize('name', ['arrow7', 'lopsided6', 'echelon_left4'])
 def test_fresh_held_out_formations_can_be_held_through_a_long_turn(name):
     assert load_formation(formation_file(name)).slots_beyond_limits(VesselLimits()) == []
+
+
+def start_offsets(formation):
+    """Each follower's start minus its slot off the start of the vessel it follows, by id."""
+    topology = formation.topology()
+    start = {spec.id: (spec.x, spec.y) for spec in formation.vessels}
+    return {spec.id: np.subtract((spec.x, spec.y), slot_position(
+        *start[spec.follow], formation.leader.heading, topology.side[i], spec.distance,
+        spec.angle)) for i, spec in enumerate(formation.vessels[1:], start=1)}
+
+
+def test_the_wide_training_pair_starts_as_vee6s_left_chain_at_a_slot_within_the_limits():
+    wide = load_formation(formation_file('training_wide_echelons'))
+    vee6 = start_offsets(load_formation(formation_file('vee6')))
+    offsets = start_offsets(wide)
+    assert {(spec.distance, round(math.degrees(spec.angle), 6)) for spec in wide.vessels[1:]} == {
+        (38.0, 160.0)}
+    for left, right in (('usv1', 'usv2'), ('usv3', 'usv4'), ('usv5', 'usv6')):
+        np.testing.assert_allclose(offsets[left], vee6[left], atol=0.2)
+        # The right chain mirrors the left one across the leader's heading (north).
+        np.testing.assert_allclose(offsets[right], vee6[left] * [-1.0, 1.0], atol=0.2)
+    assert wide.slots_beyond_limits(VesselLimits.from_yaml(VESSELS)) == []
 
 
 def test_a_topology_turns_a_batch_of_slots_as_one_formation_each():
