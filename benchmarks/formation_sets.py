@@ -33,7 +33,7 @@ import sys
 
 from usv_formation import kinematics, metrics
 from usv_formation.formation import CORNER_GOALS, load_formation
-from usv_policy.evaluate import evaluate
+from usv_policy.evaluate import evaluate_formations
 
 _ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 STEP_LIMIT = 300
@@ -147,11 +147,10 @@ def main(argv=None):
         limits = kinematics.VesselLimits.from_yaml(args.vessels)
         lines = {}
         for name in names:
-            paths = formation_paths(name)
-            beyond = followers_beyond_limits([load_formation(path) for path in paths], limits)
-            runs = evaluate(paths, list(SETS[name][1]), args.controller, args.models,
-                            STEP_LIMIT, limits)[0]
-            lines[name] = summarize_set(runs, beyond)
+            formations = [load_formation(path) for path in formation_paths(name)]
+            runs = evaluate_formations(formations, list(SETS[name][1]), args.controller,
+                                       args.models, STEP_LIMIT, limits)[0]
+            lines[name] = summarize_set(runs, followers_beyond_limits(formations, limits))
     except (OSError, ValueError) as error:
         print(f'formation_sets: error: {error}', file=sys.stderr)
         return 2
