@@ -444,8 +444,8 @@ def trainable_actor(actor, layout=None, added_input_scale=1.0, slot_input_gain=1
     feedforward = actor.metadata.get('turn_rate_feedforward')
     # Of a file that also predicts its own turns (PlanningActor), the actor's part.
     state = split_state_dict(actor.module.state_dict())[0]
+    fields = mdp.follower_layout(layout or actor.layout.name).fields
     if layout is not None and layout != actor.layout.name:
-        fields = mdp.follower_layout(layout).fields
         old = actor.layout.size
         if fields[:old] != actor.layout.fields or len(fields) == old:
             raise ValueError(f'{actor.path}: layout {actor.layout.name!r} cannot be widened '
@@ -456,7 +456,6 @@ def trainable_actor(actor, layout=None, added_input_scale=1.0, slot_input_gain=1
             [weight, weight.new_zeros(weight.shape[0], len(fields) - old)], dim=1)
         state['obs_scale'] = torch.cat([state['obs_scale'], state['obs_scale'].new_tensor(
             [SLOT_INPUT_SCALES.get(name, added_input_scale) for name in fields[old:]])])
-    fields = mdp.follower_layout(layout or actor.layout.name).fields
     if slot_input_gain != 1.0 and set(SLOT_INPUT_SCALES) <= set(fields):
         columns = [fields.index(name) for name in SLOT_INPUT_SCALES]
         state = dict(state, obs_scale=state['obs_scale'].clone(),
