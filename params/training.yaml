@@ -56,6 +56,9 @@ slot_distance_range: [25.0, 50.0]    # ... required distance drawn from, m
 slot_angle_deg_range: [120.0, 165.0]  # ... required formation angle drawn from, deg
 slot_shared_fraction: 0.0   # share of those with one drawn slot for every follower
 slot_start_fraction: 0.0   # share of those with every follower started in its drawn slot
+goal_band_fraction: 0.0    # share of episodes whose goal is drawn near the start (paper: 0) ...
+goal_band_distance_m: [180.0, 260.0]  # ... at a distance from the leader's start, m
+goal_band_bearing_deg: [60.0, 120.0]  # ... and a bearing off its start heading, either side, deg
 init_from: ''               # checkpoint whose networks start this run (paper: fresh)
 widen_inputs: false         # init_from may lack the layout's last inputs (start at zero weight)
 frozen_roles: []           # roles that get no gradient in this run (paper: none)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 from usv_formation import kinematics
+from usv_formation.angles import wrap_angle
 from usv_policy import evaluate, report, train
 from usv_policy.actor import load_actors
 
@@ -188,6 +189,38 @@ def test_far_starts_move_a_share_of_the_jittered_followers_further():
     # near radius and heading.
     assert 0.18 < (offset['0.25'] > 10.0).mean() < 0.32
     assert 0.18 < (heading['0.25'] > 15.0).mean() < 0.32
+
+
+def test_goal_band_puts_a_share_of_the_goals_at_the_drawn_distance_and_bearing():
+    from usv_formation.formation import load_formation
+
+    formation = load_formation(os.path.join(ROOT, 'params', 'formations', 'case1.yaml'))
+    leader = formation.initial_state()[0]
+    config = train.TrainConfig.from_yaml(None, ['num_envs=400', 'goal_band_fraction=0.25',
+                                                'goal_band_distance_m=[180.0, 240.0]',
+                                                'goal_band_bearing_deg=[60.0, 120.0]'])
+    envs = train.TrainingFormation(config, formation, LIMITS, np.random.default_rng(5))
+    for _ in range(2):
+        envs.reset()
+        gap = envs.env.goal - leader[:2]
+        distance = np.hypot(gap[:, 0], gap[:, 1])
+        bearing = np.degrees(np.abs(wrap_angle(np.arctan2(gap[:, 1], gap[:, 0]) - leader[3])))
+        # The start is 250 m from the area's edges, so no band goal is clipped; a tenth of
+        # the uniform goals fall in the band too.
+        band = (distance >= 180.0 - 1e-9) & (distance <= 240.0 + 1e-9) & (bearing >= 60.0) \
+            & (bearing <= 120.0)
+        assert 0.25 < band.mean() < 0.45
+        side = np.sign(wrap_angle(np.arctan2(gap[band, 1], gap[band, 0]) - leader[3]))
+        assert 0.3 < (side > 0).mean() < 0.7
+        assert ((envs.env.goal >= 0.0) & (envs.env.goal <= 500.0)).all()
+    config = train.TrainConfig.from_yaml(None, ['num_envs=400'])
+    envs = train.TrainingFormation(config, formation, LIMITS, np.random.default_rng(5))
+    envs.reset()
+    gap = envs.env.goal - leader[:2]
+    distance = np.hypot(gap[:, 0], gap[:, 1])
+    bearing = np.degrees(np.abs(wrap_angle(np.arctan2(gap[:, 1], gap[:, 0]) - leader[3])))
+    assert ((distance >= 180.0) & (distance <= 240.0) & (bearing >= 60.0)
+            & (bearing <= 120.0)).mean() < 0.15
 
 
 def test_team_weight_credits_a_follower_with_the_rewards_of_its_followers():

@@ -108,6 +108,9 @@ class ChainTuningConfig:
             each follower by the offset of the vessel it follows as well as by its own, so
             that a whole chain can start off with its first rank (session 48: 0.5 scored
             as 0 on two seeds).
+        goal_band_fraction, goal_band_distance_m, goal_band_bearing_deg: a fraction of the
+            episodes puts the leader's goal at a distance and a bearing off its start
+            heading (either side) drawn from these ranges: a short run after a long turn.
         hard_replay_fraction, hard_replay_capacity: that share of each batch's episodes
             is replayed from the last ``hard_replay_capacity`` drawn episodes of the same
             formation in which a follower whose slot passes the steady-turn check ended
@@ -221,6 +224,9 @@ class ChainTuningConfig:
     far_start_fraction: float = 0.0
     far_start_scale: float = 1.0
     start_chained_fraction: float = 0.0
+    goal_band_fraction: float = 0.0
+    goal_band_distance_m: list = field(default_factory=lambda: [180.0, 260.0])
+    goal_band_bearing_deg: list = field(default_factory=lambda: [60.0, 120.0])
     hard_replay_fraction: float = 0.0
     hard_replay_capacity: int = 256
     distance_scale_m: float = 1.0
@@ -279,6 +285,7 @@ class ChainTuningConfig:
             ('far_start_scale', self.far_start_scale >= 1.0, '>= 1'),
             ('start_chained_fraction', 0.0 <= self.start_chained_fraction <= 1.0,
              'in [0, 1]'),
+            ('goal_band_fraction', 0.0 <= self.goal_band_fraction <= 1.0, 'in [0, 1]'),
             ('hard_replay_fraction', 0.0 <= self.hard_replay_fraction < 1.0, 'in [0, 1)'),
             ('hard_replay_capacity', self.hard_replay_capacity >= 1, '>= 1'),
             ('checkpoint_every', self.checkpoint_every >= 1, '>= 1'),

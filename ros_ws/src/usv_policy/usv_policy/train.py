@@ -217,6 +217,9 @@ class TrainConfig:
     slot_angle_deg_range: list = field(default_factory=lambda: [120.0, 165.0])
     slot_shared_fraction: float = 0.0
     slot_start_fraction: float = 0.0
+    goal_band_fraction: float = 0.0
+    goal_band_distance_m: list = field(default_factory=lambda: [180.0, 260.0])
+    goal_band_bearing_deg: list = field(default_factory=lambda: [60.0, 120.0])
     init_from: str = ''
     widen_inputs: bool = False
     frozen_roles: list = field(default_factory=list)
@@ -525,6 +528,7 @@ class TrainingFormation:
             seed=int(rng.integers(2**31)))
         topology = formation.topology()
         self.followers = topology.follower_index
+        self.leader = int(np.flatnonzero(topology.is_leader)[0])
         self.side = topology.side[self.followers]
         self.followed = topology.followed[self.followers]
         self.follower_role = np.where(self.side > 0, LEFT, RIGHT)
@@ -613,9 +617,28 @@ class TrainingFormation:
         self.env.state[rows] = state
         self.env.previous_state[rows] = state
 
+    def _band_goals(self, mask):
+        """Redraw the goals of a share of the copies in ``mask`` (option ``goal_band_*``)."""
+        config = self.config
+        if config.goal_band_fraction <= 0.0:
+            return
+        rows = np.flatnonzero(mask)
+        rows = rows[self.rng.random(len(rows)) < config.goal_band_fraction]
+        leader = self.env.state[rows, self.leader]
+        distance = self.rng.uniform(*config.goal_band_distance_m, len(rows))
+        bearing = (np.radians(self.rng.uniform(*config.goal_band_bearing_deg, len(rows)))
+                   * self.rng.choice([-1.0, 1.0], len(rows)))
+        direction = leader[:, kinematics.HEADING] + bearing
+        x_min, y_min, x_max, y_max = config.area
+        self.env.goal[rows, 0] = np.clip(
+            leader[:, kinematics.X] + distance * np.cos(direction), x_min, x_max)
+        self.env.goal[rows, 1] = np.clip(
+            leader[:, kinematics.Y] + distance * np.sin(direction), y_min, y_max)
+
     def _randomize(self, mask):
         self._new_slots(mask)
         self._jitter(mask)
+        self._band_goals(mask)
 
     def team_reward(self, follower_reward, weight):
         """``(K, F)`` rewards plus ``weight`` x the rewards of each one's own followers."""
@@ -632,7 +655,8 @@ class TrainingFormation:
         transition = self.env.step(accel, turn_rate)
         done = transition.terminated | transition.truncated
         if done.any() and (self.config.start_jitter_fraction > 0.0
-                           or self.config.slot_fraction > 0.0):
+                           or self.config.slot_fraction > 0.0
+                           or self.config.goal_band_fraction > 0.0):
             self._randomize(done)
             transition.observation = self.env.observe()
         return transition
