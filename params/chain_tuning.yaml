@@ -23,12 +23,14 @@ leader_ease_out_s: 24.0    # s: the leader's turn rate ramps down to 0 over this
 formation: params/formations/training_diamond.yaml  # diamond8's chains at the training slots
 alternate_formations: [params/formations/training_echelons.yaml,
                        params/formations/training_echelons4.yaml,
-                       params/formations/training_outward_echelons4.yaml]
+                       params/formations/training_outward_echelons4.yaml,
+                       params/formations/training_wide_echelons.yaml]
                            # rolled out in turn with it, one per iteration (session 28:
                            # same-side chains of three; session 41: and of four, 2 followers
                            # in feasible slots outside from make train, 5 without them;
                            # session 49: and of four with the first ranks started outward,
-                           # 434 and 432 past the corners on seeds 3 and 1, 1 and 2 outside)
+                           # 434 and 432 past the corners on seeds 3 and 1, 1 and 2 outside;
+                           # session 51: and the wide pair, with goal_band_fraction below)
 vessels: params/vessels.yaml
 num_envs: 32               # rollouts per gradient step
 max_steps: 90              # samples per rollout (a copy stops counting where its leader arrives)
@@ -46,6 +48,12 @@ start_speed_jitter: 0.0     # ... and speed, m/s
 far_start_fraction: 0.3     # share of those rollouts with all three jitters scaled ...
 far_start_scale: 3.0        # ... by this factor
 start_chained_fraction: 0.0  # share of those with each follower moved by its vessel's offset too
+goal_band_fraction: 0.3    # share of rollouts whose goal is drawn near the start ...
+goal_band_distance_m: [150.0, 300.0]  # ... at a distance from the leader's start, m
+goal_band_bearing_deg: [30.0, 150.0]  # ... and a bearing off its start heading, either side
+                           # (session 51, with the wide pair: 433 / 436 / 434 past the corners
+                           # on seeds 1 / 3 / 2, 2 / 0 / 1 feasible followers outside, against
+                           # the old recipe's 434 / 434 / 432 and 1 / 1 / 2; alone 433 x 3)
 hard_replay_fraction: 0.0   # share of each batch replayed from the formation's last episodes
 hard_replay_capacity: 256   # (this many) that left a follower in a feasible slot outside the bar
 
@@ -96,5 +104,8 @@ checkpoint_dir: checkpoints
 checkpoint_every: 100
 log_every_s: 30.0
 threads: 1
-workers: 2                 # processes that share each step's rollouts, gradients summed
-                           # (session 17, AMD EPYC: 0.45 s per iteration against 0.58 s)
+workers: 1                 # processes that share each step's rollouts, gradients summed
+                           # (session 17, AMD EPYC: 2 took 0.45 s per iteration against 0.58 s;
+                           # session 50's host: 0.74 s in make train, where one-worker runs
+                           # side by side took 0.44 s; with 1, make train's actors are those of
+                           # the one-worker runs in models/TRAINING.md, bit for bit)
