@@ -107,5 +107,6 @@ threads: 1
 workers: 1                 # processes that share each step's rollouts, gradients summed
                            # (session 17, AMD EPYC: 2 took 0.45 s per iteration against 0.58 s;
                            # session 50's host: 0.74 s in make train, where one-worker runs
-                           # side by side took 0.44 s; with 1, make train's actors are those of
-                           # the one-worker runs in models/TRAINING.md, bit for bit)
+                           # side by side took 0.44 s, and session 51's make train 0.64 s in
+                           # one; with 1, make train's actors are those of the one-worker runs
+                           # in models/TRAINING.md, bit for bit)
