@@ -723,6 +723,10 @@ def test_a_run_of_two_workers_resumes_exactly_and_stops_its_helper_on_ctrl_c(
     ('hard_replay_fraction=1', 'hard_replay_fraction'),
     ('hard_replay_capacity=0', 'hard_replay_capacity'),
     ('slot_input_gain=0', 'slot_input_gain'),
+    ('goal_band_fraction=1.5', 'goal_band_fraction'),
+    ('goal_band_distance_m=[300.0, 150.0]', 'goal_band_distance_m'),
+    ('goal_band_distance_m=200', 'goal_band_distance_m'),
+    ('goal_band_bearing_deg=[30.0, 200.0]', 'goal_band_bearing_deg'),
     ('weight_average_every=0', 'weight_average_every'),
     # With the default of every 25th iteration no iterate of a 4-iteration run is averaged.
     ('weight_average_start=3', 'weight_average_every'),

@@ -196,31 +196,27 @@ def test_goal_band_puts_a_share_of_the_goals_at_the_drawn_distance_and_bearing()
 
     formation = load_formation(os.path.join(ROOT, 'params', 'formations', 'case1.yaml'))
     leader = formation.initial_state()[0]
-    config = train.TrainConfig.from_yaml(None, ['num_envs=400', 'goal_band_fraction=0.25',
-                                                'goal_band_distance_m=[180.0, 240.0]',
-                                                'goal_band_bearing_deg=[60.0, 120.0]'])
-    envs = train.TrainingFormation(config, formation, LIMITS, np.random.default_rng(5))
-    for _ in range(2):
+
+    def drawn_goals(overrides):
+        config = train.TrainConfig.from_yaml(None, ['num_envs=400'] + overrides)
+        envs = train.TrainingFormation(config, formation, LIMITS, np.random.default_rng(5))
         envs.reset()
         gap = envs.env.goal - leader[:2]
         distance = np.hypot(gap[:, 0], gap[:, 1])
-        bearing = np.degrees(np.abs(wrap_angle(np.arctan2(gap[:, 1], gap[:, 0]) - leader[3])))
+        bearing = np.degrees(wrap_angle(np.arctan2(gap[:, 1], gap[:, 0]) - leader[3]))
         # The start is 250 m from the area's edges, so no band goal is clipped; a tenth of
         # the uniform goals fall in the band too.
-        band = (distance >= 180.0 - 1e-9) & (distance <= 240.0 + 1e-9) & (bearing >= 60.0) \
-            & (bearing <= 120.0)
-        assert 0.25 < band.mean() < 0.45
-        side = np.sign(wrap_angle(np.arctan2(gap[band, 1], gap[band, 0]) - leader[3]))
-        assert 0.3 < (side > 0).mean() < 0.7
-        assert ((envs.env.goal >= 0.0) & (envs.env.goal <= 500.0)).all()
-    config = train.TrainConfig.from_yaml(None, ['num_envs=400'])
-    envs = train.TrainingFormation(config, formation, LIMITS, np.random.default_rng(5))
-    envs.reset()
-    gap = envs.env.goal - leader[:2]
-    distance = np.hypot(gap[:, 0], gap[:, 1])
-    bearing = np.degrees(np.abs(wrap_angle(np.arctan2(gap[:, 1], gap[:, 0]) - leader[3])))
-    assert ((distance >= 180.0) & (distance <= 240.0) & (bearing >= 60.0)
-            & (bearing <= 120.0)).mean() < 0.15
+        in_band = ((distance >= 180.0 - 1e-9) & (distance <= 240.0 + 1e-9)
+                   & (np.abs(bearing) >= 60.0) & (np.abs(bearing) <= 120.0))
+        return envs.env.goal, bearing, in_band
+
+    goals, bearing, in_band = drawn_goals(['goal_band_fraction=0.25',
+                                           'goal_band_distance_m=[180.0, 240.0]',
+                                           'goal_band_bearing_deg=[60.0, 120.0]'])
+    assert 0.25 < in_band.mean() < 0.45
+    assert 0.3 < (bearing[in_band] > 0).mean() < 0.7
+    assert ((goals >= 0.0) & (goals <= 500.0)).all()
+    assert drawn_goals([])[2].mean() < 0.15
 
 
 def test_team_weight_credits_a_follower_with_the_rewards_of_its_followers():

@@ -55,6 +55,13 @@ EXPORT_OPTIONS = ('export_dir',)
 WORKER_TIMEOUT_S = 300
 
 
+def _is_range(value, lowest, highest):
+    """Whether ``value`` is two numbers ``[low, high]``, ``lowest <= low <= high <= highest``."""
+    return (isinstance(value, (list, tuple)) and len(value) == 2
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+            and lowest <= value[0] <= value[1] <= highest)
+
+
 @dataclass
 class ChainTuningConfig:
     """Every chain-tuning parameter; ``params/chain_tuning.yaml`` holds the values we ship.
@@ -286,6 +293,10 @@ class ChainTuningConfig:
             ('start_chained_fraction', 0.0 <= self.start_chained_fraction <= 1.0,
              'in [0, 1]'),
             ('goal_band_fraction', 0.0 <= self.goal_band_fraction <= 1.0, 'in [0, 1]'),
+            ('goal_band_distance_m', _is_range(self.goal_band_distance_m, 0.0, math.inf),
+             '[low, high] with 0 <= low <= high'),
+            ('goal_band_bearing_deg', _is_range(self.goal_band_bearing_deg, 0.0, 180.0),
+             '[low, high] with 0 <= low <= high <= 180'),
             ('hard_replay_fraction', 0.0 <= self.hard_replay_fraction < 1.0, 'in [0, 1)'),
             ('hard_replay_capacity', self.hard_replay_capacity >= 1, '>= 1'),
             ('checkpoint_every', self.checkpoint_every >= 1, '>= 1'),
