@@ -2,7 +2,7 @@
 
 Per vessel: ``/<id>/state``, ``/<id>/cmd``, ``/<id>/assignment``. Graph-wide:
 ``/formation/roster``, ``/formation/status``, ``/formation/alerts``, ``/sim/goal``,
-``/sim/status`` and ``/clock``; services ``/formation/{join,leave,set_slot,set_formation}``
+``/sim/status``, ``/sim/sample_period``, ``/clock`` and ``/diagnostics``; services ``/formation/{join,leave,set_slot,set_formation}``
 and ``/sim/{spawn,remove,start}``.
 """
 
@@ -13,6 +13,12 @@ FORMATION_STATUS_TOPIC = '/formation/status'
 ALERTS_TOPIC = '/formation/alerts'
 GOAL_TOPIC = '/sim/goal'
 SIM_STATUS_TOPIC = '/sim/status'
+# std_msgs/Float64, latched: wall seconds per sample in realtime, 0.0 in lockstep (a sample
+# then takes as long as the graph needs to answer). A policy node bounds its wait for the
+# followed vessel's data by it, so that it answers within the sample whatever the rate.
+SAMPLE_PERIOD_TOPIC = '/sim/sample_period'
+# diagnostic_msgs/DiagnosticArray at 1 Hz from every node (rqt_robot_monitor, Foxglove).
+DIAGNOSTICS_TOPIC = '/diagnostics'
 CLOCK_TOPIC = '/clock'
 JOIN_SERVICE = '/formation/join'
 LEAVE_SERVICE = '/formation/leave'
