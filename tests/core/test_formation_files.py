@@ -129,7 +129,7 @@ def test_duplicate_ids(tmp_path):
 @pytest.mark.parametrize('distance', [0.0, -3.0])
 def test_distance_not_positive(tmp_path, distance):
     expect_error(tmp_path, [LEADER, follower('usv1', distance=distance)], "'usv1'",
-                 "'distance'", ['> 0'])
+                 "'distance'", ['(0, 1000] m'])
 
 
 @pytest.mark.parametrize('angle', [0.0, -10.0, 180.5, 360.0])
@@ -209,8 +209,12 @@ def test_roster_errors_like_files():
     case2 = load_formation(formation_file('case2'))
     crowded = case2.with_vessel(VesselSpec('usv5', 'right', 0.0, 0.0, follow='usv1',
                                            distance=30.0, angle=1.0))
-    with pytest.raises(FormationError, match="both slots of 'usv0' are taken"):
-        crowded.without_vessel('usv1')
+    # usv1's followers move up to usv0, whose only free slot usv3 takes (its own side); usv5
+    # goes further down, to the first vessel below usv0 with a free slot: usv3, on its side.
+    moved = crowded.without_vessel('usv1')
+    assert [(v.id, v.follow, v.role) for v in moved.followers] == [
+        ('usv2', 'usv0', 'right'), ('usv3', 'usv0', 'left'), ('usv4', 'usv2', 'right'),
+        ('usv5', 'usv3', 'right')]
 
 
 def test_steady_turn_speeds_of_a_first_rank_and_a_straight_run(tmp_path):

@@ -14,17 +14,24 @@ Formations are read from YAML files in ``params/formations/``::
 Per vessel: ``id``, ``type`` (``leader``/``left``/``right``), ``position`` ``[x, y]`` (m),
 optional ``heading_deg`` (default 90, counter-clockwise from east) and ``speed`` (m/s,
 default 5); a follower has ``follow``, ``distance`` (m, > 0) and ``angle_deg`` (in (0, 180]);
-the leader may have a ``goal`` ``[x, y]`` (m). Every error raises :class:`FormationError`
-naming the file, the vessel and the field.
+the leader may have a ``goal`` ``[x, y]`` (m). An optional top-level ``succession: [ids]``
+names, in order, the followers that take over when the leader is lost (see
+:meth:`Formation.successor`). Every error raises :class:`FormationError` naming the file, the
+vessel and the field.
+
+Bounds: a slot distance is in (0, :data:`MAX_SLOT_DISTANCE`] m and a position coordinate
+within :data:`MAX_COORDINATE` m of the origin (see there why).
 
 The roster edits a runtime formation manager needs (:meth:`Formation.with_vessel`,
-:meth:`Formation.without_vessel`, :meth:`Formation.with_slot`) are pure functions that
-return a new formation validated by the same checks as a file.
+:meth:`Formation.without_vessel`, :meth:`Formation.without_leader`,
+:meth:`Formation.with_slot`) are pure functions that return a new formation validated by the
+same checks as a file.
 """
 
 import argparse
 from dataclasses import dataclass, replace
 import math
+import re
 
 import numpy as np
 
@@ -57,8 +64,17 @@ def parse_goal(text):
 
 DEFAULT_HEADING_DEG = 90.0
 DEFAULT_SPEED = 5.0
+# A slot farther than 1 km is no formation: the slots of the paper and of the shipped files
+# are 24-30 m, the operating area is 500 m across, and a follower that far off its leader
+# observes nothing the actors were trained on. A 1e9 m slot is a typo or an attack, and the
+# simulator would place the vessel there.
+MAX_SLOT_DISTANCE = 1000.0
+# Positions are in one local ENU plane: 100 km from its origin the plane already lies about
+# 0.8 km above the earth's surface (d^2 / 2R), so a coordinate beyond that is not a place in
+# this plane but an error.
+MAX_COORDINATE = 100_000.0
 
-_TOP_KEYS = ('name', 'vessels')
+_TOP_KEYS = ('name', 'vessels', 'succession')
 _VESSEL_KEYS = ('id', 'type', 'position', 'heading_deg', 'speed', 'follow', 'distance',
                 'angle_deg', 'goal')
 _LEADER_ONLY = ('goal',)
@@ -67,6 +83,12 @@ _FOLLOWER_ONLY = ('follow', 'distance', 'angle_deg')
 
 class FormationError(ValueError):
     """An invalid formation file or roster edit; the message names file, vessel and field."""
+
+
+def natural_key(vessel_id):
+    """Sort key of an id in natural order: ``usv2`` before ``usv10``."""
+    return [(0, int(part), '') if part.isdigit() else (1, 0, part)
+            for part in re.split(r'(\d+)', vessel_id)]
 
 
 @dataclass(frozen=True)
@@ -167,6 +189,7 @@ def within_speed_range(speed, limits):
 class Formation:
     """A leader with its optional goal ``(x, y)`` and followers in topological order.
 
+    ``succession`` lists the followers, in order, that take over when the leader is lost.
     Build one with :func:`load_formation`, :func:`parse_formation` or
     :func:`make_formation`; the constructor itself does not validate.
     """
@@ -174,6 +197,7 @@ class Formation:
     name: str
     vessels: tuple
     goal: tuple = None
+    succession: tuple = ()
 
     @property
     def ids(self):
@@ -250,45 +274,73 @@ class Formation:
 
     def with_goal(self, goal):
         """Return a copy with the leader's goal ``(x, y)`` (or ``None``)."""
-        return make_formation(self.name, self.vessels, goal, f'formation {self.name!r}')
+        return make_formation(self.name, self.vessels, goal, f'formation {self.name!r}',
+                              self.succession)
 
     def with_vessel(self, spec):
         """Return a copy with ``spec`` (a :class:`VesselSpec`) added, validated like a file."""
         return make_formation(self.name, self.vessels + (spec,), self.goal,
-                              f'formation {self.name!r} (adding {spec.id!r})')
+                              f'formation {self.name!r} (adding {spec.id!r})', self.succession)
 
     def without_vessel(self, vessel_id):
         """Return a copy without follower ``vessel_id``; its followers move up a level.
 
-        Each re-attached follower keeps its side if that slot of the new followed vessel is
-        free, else takes the other side, and keeps its distance and angle.
+        Each follower of the removed vessel is re-attached to the vessel it followed by the
+        rule of :func:`reattached` (same side if free, else the other, else further down),
+        keeping its distance and angle; its own followers stay on it.
 
         Raises:
-            FormationError: for the leader, an unknown id, or when both slots are taken.
+            FormationError: for the leader or an unknown id.
         """
         source = f'formation {self.name!r} (removing {vessel_id!r})'
         removed = self.vessel(vessel_id)
         if removed.role == LEADER:
             raise FormationError(f"{source}: vessel {vessel_id!r}: field 'type': "
                                  'the leader cannot be removed')
-        taken = {v.role for v in self.vessels
-                 if v.follow == removed.follow and v.id != vessel_id}
-        vessels = []
-        for vessel in self.vessels:
-            if vessel.id == vessel_id:
-                continue
-            if vessel.follow == vessel_id:
-                role = vessel.role
-                if role in taken:
-                    role = OTHER_ROLE[role]
-                if role in taken:
-                    raise FormationError(
-                        f"{source}: vessel {vessel.id!r}: field 'follow': both slots of "
-                        f'{removed.follow!r} are taken, cannot re-attach')
-                taken.add(role)
-                vessel = replace(vessel, follow=removed.follow, role=role)
-            vessels.append(vessel)
-        return make_formation(self.name, vessels, self.goal, source)
+        vessels = [v for v in self.vessels if v.id != vessel_id]
+        movers = [v.id for v in vessels if v.follow == vessel_id]
+        return make_formation(self.name, reattached(vessels, movers, removed.follow, source),
+                              self.goal, source,
+                              tuple(v for v in self.succession if v != vessel_id))
+
+    def successor(self):
+        """Return the id of the follower that leads when the leader is lost (None: no one).
+
+        The first id of ``succession``; without one, the first-rank follower (one that
+        follows the leader) with the lowest id in natural order (``usv2`` before ``usv10``).
+        A formation with followers always has a first-rank one.
+        """
+        if self.succession:
+            return self.succession[0]
+        first_rank = [v.id for v in self.vessels if v.follow == self.leader.id]
+        return min(first_rank, key=natural_key) if first_rank else None
+
+    def without_leader(self, successor=None):
+        """Return the formation after the leader's loss, ``successor`` (or the rule's) leading.
+
+        The successor becomes the leader where it is (its slot is dropped, its own followers
+        stay on it); the old leader's other followers re-attach to it by the rule of
+        :func:`reattached`. Validated like every edit.
+
+        Raises:
+            FormationError: when there is no follower to promote or ``successor`` is none.
+        """
+        leader = self.leader
+        source = f'formation {self.name!r} (losing the leader {leader.id!r})'
+        successor = successor or self.successor()
+        if successor is None:
+            raise FormationError(f"{source}: vessel {leader.id!r}: field 'type': no follower "
+                                 'to promote')
+        spec = self.vessel(successor)
+        if spec.role == LEADER:
+            raise FormationError(f"{source}: vessel {successor!r}: field 'type': the "
+                                 'successor must be a follower')
+        promoted = replace(spec, role=LEADER, follow=None, distance=None, angle=None)
+        vessels = [promoted if v.id == successor else v for v in self.vessels[1:]]
+        movers = [v.id for v in vessels if v.follow == leader.id]
+        return make_formation(self.name, reattached(vessels, movers, successor, source),
+                              self.goal, source,
+                              tuple(v for v in self.succession if v != successor))
 
     def with_slot(self, vessel_id, distance, angle, role=None, follow=None):
         """Return a copy where follower ``vessel_id`` has a new slot, validated like a file.
@@ -308,7 +360,7 @@ class Formation:
         spec = replace(spec, distance=distance, angle=angle, role=role or spec.role,
                        follow=follow or spec.follow)
         vessels = [spec if v.id == vessel_id else v for v in self.vessels]
-        return make_formation(self.name, vessels, self.goal, source)
+        return make_formation(self.name, vessels, self.goal, source, self.succession)
 
     def to_mapping(self):
         """Return the plain-data (YAML) form; :func:`parse_formation` reads it back."""
@@ -323,7 +375,39 @@ class Formation:
                 entry.update(follow=vessel.follow, distance=vessel.distance,
                              angle_deg=math.degrees(vessel.angle))
             vessels.append(entry)
-        return {'name': self.name, 'vessels': vessels}
+        mapping = {'name': self.name, 'vessels': vessels}
+        if self.succession:
+            mapping['succession'] = list(self.succession)
+        return mapping
+
+
+def reattached(vessels, movers, target, source):
+    """Return ``vessels`` with each follower of ``movers`` (ids, in order) moved below target.
+
+    A mover takes ``target``'s slot on its own side if free, else the other side; with both
+    taken, the first vessel below ``target`` (breadth first, left before right) with a free
+    slot, again its own side first. It keeps its distance, angle and its own followers.
+    """
+    by_id = {v.id: v for v in vessels}
+    for mover_id in movers:
+        mover = by_id[mover_id]
+        # The mover's own link is left out, so the search never enters its own subtree.
+        slots = {}
+        for v in by_id.values():
+            if v.role != LEADER and v.id != mover_id:
+                slots.setdefault(v.follow, {})[v.role] = v.id
+        queue = [target]
+        for candidate in queue:
+            taken = slots.get(candidate, {})
+            free = [r for r in (mover.role, OTHER_ROLE[mover.role]) if r not in taken]
+            if free:
+                by_id[mover_id] = replace(mover, follow=candidate, role=free[0])
+                break
+            queue.extend(taken[r] for r in (LEFT_ROLE, RIGHT_ROLE))
+        else:
+            raise FormationError(f"{source}: vessel {mover_id!r}: field 'follow': no free "
+                                 f'slot below {target!r}')
+    return list(by_id.values())
 
 
 def load_formation(path):
@@ -375,14 +459,19 @@ def parse_formation(mapping, source='<formation>'):
         specs.append(spec)
         if goal is not None:
             goals.append(goal)
-    return make_formation(name, specs, goals[0] if goals else None, source)
+    succession = mapping.get('succession', [])
+    if not isinstance(succession, list) or not all(isinstance(v, str) for v in succession):
+        raise FormationError(f"{source}: field 'succession': expected a list of vessel ids, "
+                             f'got {succession!r}')
+    return make_formation(name, specs, goals[0] if goals else None, source, succession)
 
 
-def make_formation(name, vessels, goal=None, source='<formation>'):
+def make_formation(name, vessels, goal=None, source='<formation>', succession=()):
     """Validate vessel specs as a whole and return the :class:`Formation`, leader first.
 
     This is the single check behind files and roster edits: roles, ids, slot values, the
-    follow graph (one leader, known ids, no self-following, no cycle) and unique slots.
+    follow graph (one leader, known ids, no self-following, no cycle), unique slots, and a
+    ``succession`` of distinct follower ids.
     """
     vessels = tuple(vessels)
     for spec in vessels:
@@ -416,7 +505,15 @@ def make_formation(name, vessels, goal=None, source='<formation>'):
                                  f'{spec.role} slot of {spec.follow!r} is already taken by '
                                  f'{slots[slot]!r}')
         slots[slot] = spec.id
-    return Formation(name, _topological(vessels, leaders[0], source), goal)
+    succession = tuple(succession)
+    followers = {v.id for v in vessels if v.role != LEADER}
+    for position, vid in enumerate(succession):
+        if vid not in followers:
+            raise FormationError(f"{source}: field 'succession': {vid!r} is not a follower "
+                                 f'of the formation (followers: {sorted(followers)})')
+        if vid in succession[:position]:
+            raise FormationError(f"{source}: field 'succession': {vid!r} is listed twice")
+    return Formation(name, _topological(vessels, leaders[0], source), goal, succession)
 
 
 def _topological(vessels, leader, source):
@@ -454,6 +551,11 @@ def _check_spec(spec, source):
                              f'{list(ROLES)}, got {spec.role!r}')
     for field in ('x', 'y', 'heading', 'speed'):
         _number(getattr(spec, field), source, vid, field)
+    for field in ('x', 'y'):
+        if abs(getattr(spec, field)) > MAX_COORDINATE:
+            raise FormationError(f'{source}: vessel {vid!r}: field {field!r}: must be within '
+                                 f'{MAX_COORDINATE:g} m of the origin, got '
+                                 f'{getattr(spec, field)!r}')
     if spec.speed < 0.0:
         raise FormationError(f"{source}: vessel {vid!r}: field 'speed': must be >= 0, got "
                              f'{spec.speed!r}')
@@ -473,9 +575,9 @@ def _check_spec(spec, source):
         if getattr(spec, field) is None:
             raise FormationError(f'{source}: vessel {vid!r}: field {field!r}: required for a '
                                  'follower')
-    if _number(spec.distance, source, vid, 'distance') <= 0.0:
-        raise FormationError(f"{source}: vessel {vid!r}: field 'distance': must be > 0 m, "
-                             f'got {spec.distance!r}')
+    if not 0.0 < _number(spec.distance, source, vid, 'distance') <= MAX_SLOT_DISTANCE:
+        raise FormationError(f"{source}: vessel {vid!r}: field 'distance': must be in "
+                             f'(0, {MAX_SLOT_DISTANCE:g}] m, got {spec.distance!r}')
     angle = _number(spec.angle, source, vid, 'angle')
     # A relative tolerance keeps 180 deg valid after the deg -> rad conversion.
     if not 0.0 < angle <= math.pi * (1.0 + 1e-12):
@@ -510,6 +612,9 @@ def _parse_vessel(entry, position, source):
         raise FormationError(f'{source}: vessel {vid!r}: field {extra[0]!r}: not allowed for '
                              f'a {role}')
     x, y = _point(entry['position'], source, vid, 'position')
+    if max(abs(x), abs(y)) > MAX_COORDINATE:
+        raise FormationError(f"{source}: vessel {vid!r}: field 'position': must be within "
+                             f'{MAX_COORDINATE:g} m of the origin, got {[x, y]!r}')
     heading = math.radians(_number(entry.get('heading_deg', DEFAULT_HEADING_DEG), source, vid,
                                    'heading_deg'))
     speed = _number(entry.get('speed', DEFAULT_SPEED), source, vid, 'speed')

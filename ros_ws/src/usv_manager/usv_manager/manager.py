@@ -12,15 +12,21 @@ publishes every follower's distance and angle error on ``/formation/status`` at 
 sample. Rules (docs/node_graph.md):
 
 - join with only ``follow: X``: X's free side, left first, at ``default_distance`` and
-  ``default_angle_deg``; refused when X is not in the formation, X has no free side, or the
-  id was ever used;
+  ``default_angle_deg``; refused when X is not in the formation, X has no free side, the id
+  is not in ``allowed_ids``, or the id is a member or was never lost or left but is used
+  (automatic ids are never reused); a lost or left vessel rejoins under its id, following
+  ``follow`` or else its former followed vessel;
 - a vessel that the simulator stops simulating (its latched ``/sim/status`` marks it
   inactive), or, where no simulator status is published (vessels whose states come from
   elsewhere), whose state stops for ``lost_after`` samples, or that leaves: its followers
-  move up to the vessel it followed (same side if free, else the other one);
-- the leader's loss is reported loudly (error log and ``/formation/alerts``) and nobody is
-  promoted: its followers, whose followed vessel is gone, publish safe commands (hold
-  heading, formation speed) until ``/formation/set_formation`` names a new leader.
+  move up to the vessel it followed (same side if free, else the other one, else further
+  down), never to a lost one;
+- the leader's loss promotes the successor (:meth:`Formation.successor`) with
+  :meth:`Formation.without_leader`, and says so on ``/formation/alerts``;
+- a simulator that starts a new run (its step goes back, or roster members it simulated are
+  absent) is asked to spawn the roster members it lacks;
+- with ``state_file`` the roster, revision, ids and goal are saved on every change, and a
+  restarted manager resumes from them when the simulator still runs the same run.
 - a slot that needs a speed outside the followers' range to be held through a steady turn
   at the leader's turn-rate limit (:meth:`Formation.slots_beyond_limits`, limits from
   ``vessels``) is reported on ``/formation/alerts`` when it enters the roster; the roster
@@ -28,10 +34,12 @@ sample. Rules (docs/node_graph.md):
 """
 
 import math
+import os
 
 from geometry_msgs.msg import PointStamped
 import numpy as np
 from rclpy.node import Node
+from rclpy.wait_for_message import wait_for_message
 from std_msgs.msg import String
 from usv_formation import metrics
 from usv_formation.angles import wrap_angle
@@ -40,6 +48,8 @@ from usv_formation.formation import LEADER
 from usv_formation.formation import LEFT_ROLE
 from usv_formation.formation import load_formation
 from usv_formation.formation import make_formation
+from usv_formation.formation import MAX_SLOT_DISTANCE
+from usv_formation.formation import natural_key
 from usv_formation.formation import parse_formation
 from usv_formation.formation import RIGHT_ROLE
 from usv_formation.formation import VesselSpec
@@ -83,6 +93,7 @@ from usv_graph.topics import SIM_STATUS_TOPIC
 from usv_graph.topics import SPAWN_SERVICE
 from usv_graph.topics import state_topic
 from usv_graph.topics import vessel_id_error
+from usv_manager import state_file
 from usv_manager.simulator_client import SimulatorClient
 import yaml
 
@@ -92,6 +103,16 @@ _JOIN_ROLES = {JoinFormation.Request.ROLE_LEFT: LEFT_ROLE,
 
 def _angle_check(value, _values=None):
     return None if math.isfinite(value) and 0.0 < value <= 180.0 else 'must be in (0, 180] deg'
+
+
+def _ids_check(value, _values=None):
+    bad = [(vid, vessel_id_error(vid)) for vid in value if vid and vessel_id_error(vid)]
+    return f'{bad[0][0]!r}: {bad[0][1]}' if bad else None
+
+
+def _allowed(values):
+    """Return the allow-list of ``allowed_ids`` as a set; empty: any id."""
+    return {vid for vid in values if vid}
 
 
 class ManagerNode(Node):
@@ -125,6 +146,12 @@ class ManagerNode(Node):
                 'speed), and the limits by which a slot that needs a speed outside the '
                 "followers' range in a turn at the leader's limit is reported on "
                 '/formation/alerts.', read_only=True)
+        declare('allowed_ids', [''], 'Ids that may join (an automatic '
+                "id is picked from them too); empty or [''] = any id.", check=_ids_check)
+        declare('state_file', '', 'YAML file the roster, revision, used and lost ids and the '
+                'goal are written to on every change; a restarted manager resumes from it '
+                "when the simulator's /sim/status shows the same run. Empty: no persistence.",
+                read_only=True)
         declare_executor(declare)
         params.check_all()
         self.params = params.values
@@ -140,8 +167,8 @@ class ManagerNode(Node):
         self.goal = None
         self.revision = 0
         self.used_ids = set(self.formation.ids if self.formation else ())
-        self.lost = set()
-        self.leader_lost = False
+        # Lost or left vessels -> the vessel each followed ('' for a leader): they may rejoin.
+        self.gone = {}
         self.last_seen = {}
         self.latest = {}
         self.newest_step = -1
@@ -150,6 +177,15 @@ class ManagerNode(Node):
         self._published = {}
         self._assignment_pubs = {}
         self._state_subs = {}
+        # The simulator's run as the manager saw it: its newest step, and per vessel the step
+        # from which it is known to be simulated (a status older than a spawn lacks it).
+        self._sim_step = -1
+        self._in_sim = {}
+        self._spawned_at = {}
+        self._respawn = {}
+        self._state_error = None
+        self.simulator_reports = False
+        resumed = self._resume()
 
         self._roster_pub = self.create_publisher(FormationRoster, ROSTER_TOPIC,
                                                  LATCHED_QOS)
@@ -162,7 +198,6 @@ class ManagerNode(Node):
         # still simulated. Counting silent samples across the per-vessel state topics cannot
         # be: in lockstep the graph runs hundreds of samples per second, and one topic's
         # delivery may run several samples behind another's without any vessel being lost.
-        self.simulator_reports = False
         self.create_subscription(SimStatus, SIM_STATUS_TOPIC, self._on_sim_status,
                                  LATCHED_QOS)
         self.simulator = SimulatorClient(lambda: self.params['simulator_timeout'])
@@ -170,15 +205,70 @@ class ManagerNode(Node):
         self.create_service(LeaveFormation, LEAVE_SERVICE, self._on_leave)
         self.create_service(SetSlot, SET_SLOT_SERVICE, self._on_set_slot)
         self.create_service(SetFormation, SET_FORMATION_SERVICE, self._on_set_formation)
-        self._apply(self.formation, 'start')
+        self._apply(self.formation, 'resumed' if resumed else 'start')
         self.get_logger().info(
             f'formation manager: formation={formation_file or "(empty)"} vessels='
-            f'{self.formation.ids if self.formation else []}')
+            f'{self.formation.ids if self.formation else []}'
+            + (f' (resumed from {self.params["state_file"]})' if resumed else ''))
+
+    # --- state file -------------------------------------------------------------------------
+    def _resume(self):
+        """Take over the state file's state if the simulator runs the same run; True if so."""
+        path = self.params['state_file']
+        if not path or not os.path.exists(path):
+            return False
+        try:
+            saved = state_file.load(path)
+        except (OSError, ValueError) as error:
+            self.get_logger().warning(f'state file not used ({error}); starting from the '
+                                      "'formation' parameter")
+            return False
+        timeout = self.params['simulator_timeout']
+        got, status = wait_for_message(SimStatus, self, SIM_STATUS_TOPIC,
+                                       qos_profile=LATCHED_QOS, time_to_wait=timeout)
+        members = saved.formation.ids if saved.formation is not None else []
+        why = None
+        if not got:
+            why = f'no {SIM_STATUS_TOPIC} within simulator_timeout ({timeout:g} s)'
+        elif status.step < saved.step:
+            why = (f'the simulator is at step {status.step}, before the saved step '
+                   f'{saved.step}: a new run')
+        else:
+            simulated = {c.id for c in status.vessels}
+            absent = [vid for vid in members if vid not in simulated]
+            if absent:
+                why = f"saved members {absent} are not among the simulator's vessels"
+        if why:
+            self.get_logger().warning(f'state file {path} not resumed: {why}; starting from '
+                                      "the 'formation' parameter")
+            return False
+        self.formation = saved.formation
+        self.revision = saved.revision
+        self.goal = saved.goal
+        self.used_ids = saved.used_ids | set(members)
+        self.gone = saved.gone
+        self.simulator_reports = True
+        self.get_logger().info(f'resuming {path}: revision {saved.revision}, members '
+                               f'{members}, simulator at step {status.step}')
+        return True
+
+    def _save(self):
+        path = self.params['state_file']
+        if not path:
+            return
+        try:
+            state_file.save(path, state_file.ManagerState(
+                self.formation, self.revision, max(self.newest_step, self._sim_step, 0),
+                self.goal, self.used_ids, self.gone))
+            self._state_error = None
+        except OSError as error:
+            if str(error) != self._state_error:
+                self.get_logger().error(f'cannot write the state file {path}: {error}')
+            self._state_error = str(error)
 
     # --- roster -----------------------------------------------------------------------------
     def _members(self):
-        return [] if self.formation is None else [
-            vid for vid in self.formation.ids if vid not in self.lost]
+        return [] if self.formation is None else self.formation.ids
 
     def _assignment(self, spec):
         msg = FormationAssignment(id=spec.id, role=ROLE_CODES[spec.role])
@@ -217,6 +307,7 @@ class ManagerNode(Node):
                 self.destroy_subscription(self._state_subs.pop(vid))
                 self._published.pop(vid, None)
         self._roster_pub.publish(roster)
+        self._save()
         self.get_logger().info(f'roster revision {self.revision} ({why}): ' + ', '.join(
             f'{a.id}={ROLE_NAMES[a.role]}' + (f'<{a.follow}' if a.follow else '')
             for a in roster.assignments))
@@ -250,14 +341,22 @@ class ManagerNode(Node):
         self._alerts_pub.publish(String(data=text))
 
     def _on_goal(self, msg):
-        self.goal = (msg.point.x, msg.point.y)
+        goal = (msg.point.x, msg.point.y)
+        if goal == self.goal:
+            return  # a resumed manager has it already
+        self.goal = goal
         if self.formation is not None:
             self._apply(self.formation, f'goal {self.goal}')
 
     # --- states, status and loss ------------------------------------------------------------
     def _on_state(self, vessel_id, msg):
-        if msg.step < self.last_seen.get(vessel_id, -1) or vessel_id in self.lost:
+        if msg.step < self.last_seen.get(vessel_id, -1):
             return
+        if self.newest_step < 0:
+            # The first state since the start or a new simulator run (which may be mid-run):
+            # the silence of the others counts from here.
+            for vid in self._members():
+                self.last_seen[vid] = max(self.last_seen.get(vid, -1), msg.step)
         if msg.step > self.newest_step:
             if self.status_step < self.newest_step:
                 self._publish_status(self.newest_step)
@@ -297,45 +396,113 @@ class ManagerNode(Node):
 
     def _on_sim_status(self, msg):
         self.simulator_reports = True
+        simulated = {c.id for c in msg.vessels}
+        self._check_new_run(msg, simulated)
         members = self._members()
-        for counters in msg.vessels:
-            if not counters.active and counters.id in members and counters.id not in self.lost:
-                self._lose(counters.id, 'the simulator stopped simulating it')
+        # A status from before a vessel's (re)spawn still carries its old, inactive counters.
+        lost = [c.id for c in msg.vessels if not c.active and c.id in members
+                and msg.step > self._spawned_at.get(c.id, -1)]
+        if lost:
+            self._lose(lost, 'the simulator stopped simulating it')
+        self._spawn_missing(simulated)
+
+    def _check_new_run(self, msg, simulated):
+        """Alert on a restarted simulator, restart the step bookkeeping, mark what it lacks."""
+        members = self._members()
+        went_back = msg.step < self._sim_step
+        # The status of the step a vessel was spawned at went out before the spawn.
+        absent = [vid for vid in members if vid in self._in_sim and vid not in simulated
+                  and (went_back or msg.step > self._in_sim[vid])]
+        if went_back or absent:
+            self._alert(f'the simulator runs a new run (step {msg.step} after '
+                        f'{self._sim_step}; it lacks {absent}): asking it to spawn them; '
+                        'the vessels it simulates continue', error=True)
+            self.newest_step = self.status_step = -1
+            self.last_seen = {}
+            self._step_states = {}
+            self._in_sim = {}
+            self._spawned_at = {}
+            self._respawn.update(dict.fromkeys(absent))
+        self._sim_step = msg.step
+        for vid in simulated:
+            self._in_sim.setdefault(vid, msg.step)
+
+    def _spawn_missing(self, simulated):
+        """Ask the simulator, once per status at most per vessel, for the members it lacks."""
+        members = self._members()
+        for vid, future in list(self._respawn.items()):
+            if vid in simulated or vid not in members:
+                del self._respawn[vid]
+                continue
+            if future is not None and not future.done():
+                continue
+            if future is not None:
+                result = future.result()
+                if result is not None and result.success:
+                    self._in_sim[vid] = self._spawned_at[vid] = result.state.step
+                    del self._respawn[vid]
+                    self.get_logger().info(f'{vid} spawned in the new run')
+                    continue
+                self.get_logger().warning(
+                    f'spawn of {vid}: {result.reason if result else "no answer"}; retrying',
+                    throttle_duration_sec=1.0)
+            if self.simulator.spawn.service_is_ready():
+                self._respawn[vid] = self.simulator.spawn.call_async(
+                    self._spawn_request(self.formation.vessel(vid)))
 
     def _check_losses(self):
         if self.simulator_reports:
             return
         lost_after = self.params['lost_after']
+        lost = []
         for vid in self._members():
             silent = self.newest_step - self.last_seen.get(vid, self.newest_step)
             if silent >= lost_after:
-                self._lose(vid, f'no state for {silent} samples')
+                lost.append(vid)
+        if lost:
+            self._lose(lost, f'no state for {lost_after} samples or more')
+            # Nothing told the simulator, if one runs: it would go on simulating them.
+            if self.simulator.remove.service_is_ready():
+                for vid in lost:
+                    self.simulator.remove.call_async(RemoveVessel.Request(id=vid))
 
-    def _lose(self, vessel_id, why):
-        spec = self.formation.vessel(vessel_id)
-        if spec.role == LEADER:
-            self.lost.add(vessel_id)
-            self.leader_lost = True
-            self._alert(f'LEADER {vessel_id} LOST ({why}): nobody is promoted; its followers '
-                        'hold heading at the formation speed (safe commands) until '
-                        f'{SET_FORMATION_SERVICE} names a new leader', error=True)
-            return
-        try:
-            formation = self.formation.without_vessel(vessel_id)
-        except FormationError as error:
-            self.lost.add(vessel_id)
-            self._alert(f'vessel {vessel_id} lost ({why}) but its followers cannot be '
-                        f're-attached: {error}', error=True)
-            return
-        moved = [v.id for v in self.formation.vessels if v.follow == vessel_id]
-        self._alert(f'vessel {vessel_id} lost ({why}); re-attached {moved} to {spec.follow} '
-                    f'at step {self.newest_step}')
-        self._apply(formation, f'{vessel_id} lost')
-        if self.simulator.remove.service_is_ready():
-            self.simulator.remove.call_async(RemoveVessel.Request(id=vessel_id))
+    def _lose(self, vessel_ids, why):
+        """Drop the lost ``vessel_ids`` in one roster change; promote a successor if needed.
+
+        Followers go first, so every re-attached vessel ends below a member that is still
+        simulated, never below one lost in the same status.
+        """
+        before = self.formation
+        leader = before.leader.id
+        formation = before
+        for vid in vessel_ids:
+            self.gone[vid] = before.vessel(vid).follow or ''
+            if vid != leader:
+                formation = formation.without_vessel(vid)
+        successor = None
+        if leader in vessel_ids:
+            successor = formation.successor()
+            formation = formation.without_leader(successor) if successor else None
+        after = {v.id: v for v in formation.vessels} if formation is not None else {}
+        moved = [f'{v.id} -> {after[v.id].role} of {after[v.id].follow}' if after[v.id].follow
+                 else f'{v.id} -> leader' for v in before.vessels
+                 if v.id in after and (after[v.id].follow, after[v.id].role)
+                 != (v.follow, v.role)]
+        text = (f'vessel(s) {vessel_ids} lost ({why}) at step {self.newest_step}; moved: '
+                f'{", ".join(moved) or "none"}')
+        if leader in vessel_ids:
+            head = f'{successor} leads now' if successor else 'no follower to promote'
+            text = f'LEADER {leader} LOST: {head}; {text}'
+        self._alert(text, error=leader in vessel_ids)
+        self._apply(formation, f'{vessel_ids} lost')
 
     # --- services ---------------------------------------------------------------------------
     def _next_free_id(self):
+        """Return the lowest unused ``usvN`` (with ``allowed_ids``: the lowest unused of them)."""
+        allowed = _allowed(self.params['allowed_ids'])
+        if allowed:
+            free = sorted(allowed - self.used_ids, key=natural_key)
+            return free[0] if free else None
         number = 0
         while f'usv{number}' in self.used_ids:
             number += 1
@@ -344,12 +511,23 @@ class ManagerNode(Node):
     def _plan_join(self, request):
         """``(reason, None)`` for a refused join, else ``('', new formation, spec)``."""
         vid = request.id or self._next_free_id()
+        if vid is None:
+            return ('no automatic id left: every id of allowed_ids '
+                    f'{sorted(_allowed(self.params["allowed_ids"]), key=natural_key)} is or '
+                    'was in use'), None, None
         error = vessel_id_error(vid)
         if error:
             return error, None, None
-        if vid in self.used_ids:
-            return (f'id {vid!r} is taken (it is or was in the formation; ids are never '
-                    'reused)'), None, None
+        allowed = _allowed(self.params['allowed_ids'])
+        if allowed and vid not in allowed:
+            return (f'id {vid!r} is not in allowed_ids '
+                    f'{sorted(allowed, key=natural_key)}'), None, None
+        if vid in self._members():
+            return f'id {vid!r} is taken: it is an active member of the formation', None, None
+        rejoin = vid in self.gone
+        if vid in self.used_ids and not rejoin:
+            return (f'id {vid!r} is taken (automatic ids are never reused; only a lost or '
+                    'left vessel rejoins under its id)'), None, None
         if request.role == JoinFormation.Request.ROLE_LEADER:
             if self.formation is not None:
                 return (f'the formation has a leader already ({self.formation.leader.id}); '
@@ -364,6 +542,12 @@ class ManagerNode(Node):
         if self.formation is None:
             return 'the formation is empty: the first vessel must join as the leader', None, None
         follow = request.follow
+        if not follow and rejoin:
+            follow = self._former_followed(vid)
+            if not follow:
+                return (f'{vid} may rejoin under its id, but the vessel it followed '
+                        f'({self.gone[vid] or "none: it led"}) is not a member with a free '
+                        'side: name the vessel to follow (follow)'), None, None
         if not follow:
             return 'a follower must name the vessel it follows (follow)', None, None
         if follow not in self._members():
@@ -393,6 +577,13 @@ class ManagerNode(Node):
         except FormationError as error:
             return str(error), None, None
 
+    def _former_followed(self, vid):
+        former = self.gone[vid]
+        if former not in self._members():
+            return None
+        taken = {v.role for v in self.formation.vessels if v.follow == former}
+        return former if len(taken) < 2 else None
+
     def _on_join(self, request, response):
         reason, formation, spec = self._plan_join(request)
         if not reason and request.spawn and not self.simulator.spawn.service_is_ready():
@@ -402,13 +593,15 @@ class ManagerNode(Node):
             response.reason = reason
             self.get_logger().warning(f'join of {request.id or "(new id)"} refused: {reason}')
             return response
-        previous = self.formation
+        previous, previous_gone = self.formation, dict(self.gone)
         self.used_ids.add(spec.id)
+        rejoin = self.gone.pop(spec.id, None) is not None
         # The simulator places a follower at its slot from the roster, so it goes out first.
-        self._apply(formation, f'{spec.id} joins')
+        self._apply(formation, f'{spec.id} {"rejoins" if rejoin else "joins"}')
         if request.spawn:
             result = self.simulator.call(self.simulator.spawn, self._spawn_request(spec))
             if result is None or not result.success:
+                self.gone = previous_gone
                 self._apply(previous, f'{spec.id} could not be spawned')
                 response.accepted = False
                 response.reason = (
@@ -418,6 +611,7 @@ class ManagerNode(Node):
                 self.get_logger().warning(response.reason)
                 return response
             self.last_seen[spec.id] = max(self.newest_step, result.state.step)
+            self._in_sim[spec.id] = self._spawned_at[spec.id] = result.state.step
         response.accepted = True
         response.assignment = self._assignment(spec)
         self.get_logger().info(f'{spec.id} joined as {spec.role}'
@@ -427,8 +621,11 @@ class ManagerNode(Node):
     def _spawn_request(self, spec):
         request = SpawnVessel.Request(id=spec.id, has_pose=True)
         if spec.role == LEADER:
-            request.x, request.y, request.heading = spec.x, spec.y, spec.heading
-            request.speed = spec.speed
+            # Where it was last seen (a new simulator run), else its spec's pose.
+            pose = self.latest.get(spec.id)
+            x, y, speed, heading = (spec.x, spec.y, spec.speed, spec.heading) if pose is None \
+                else (float(v) for v in pose)
+            request.x, request.y, request.speed, request.heading = x, y, speed, heading
             return request
         # The simulator places it at its slot around the followed vessel's state of the
         # step it spawns at (the roster it reads was published before this request); a pose
@@ -453,6 +650,7 @@ class ManagerNode(Node):
             response.reason = reason
             self.get_logger().warning(f'leave of {request.id!r} refused: {reason}')
             return response
+        self.gone[request.id] = self.formation.vessel(request.id).follow
         self._apply(formation, f'{request.id} leaves')
         if self.simulator.remove.service_is_ready():
             result = self.simulator.call(self.simulator.remove,
@@ -468,8 +666,10 @@ class ManagerNode(Node):
         reason = ''
         if self.formation is None or request.id not in self.formation.ids:
             reason = f'no vessel {request.id!r} in the formation'
-        elif not (math.isfinite(request.distance) and request.distance > 0.0):
-            reason = f'distance must be a finite number > 0 m, got {request.distance!r}'
+        elif not (math.isfinite(request.distance)
+                  and 0.0 < request.distance <= MAX_SLOT_DISTANCE):
+            reason = (f'distance must be in (0, {MAX_SLOT_DISTANCE:g}] m, got '
+                      f'{request.distance!r}')
         elif not (math.isfinite(request.angle) and 0.0 < request.angle <= math.pi):
             reason = f'angle must be in (0, pi] rad, got {request.angle!r}'
         else:
@@ -511,7 +711,6 @@ class ManagerNode(Node):
             response.reason = str(error)
             self.get_logger().warning(f'set_formation refused: {error}')
             return response
-        self.leader_lost = False
         self._apply(formation, f'new formation {formation.name!r}')
         response.accepted = True
         return response

@@ -40,6 +40,7 @@ from usv_formation.angles import wrap_angle
 from usv_formation.formation import FormationError
 from usv_formation.formation import LEADER
 from usv_formation.formation import load_formation
+from usv_formation.formation import MAX_COORDINATE
 from usv_formation.formation import SIDE_OF_ROLE
 from usv_formation.geometry import slot_position
 from usv_formation_msgs.msg import FormationAssignment
@@ -274,6 +275,11 @@ class SimulatorNode(Node):
             return response
         assignment = self.roster.get(request.id)
         role = ROLE_NAMES.get(assignment.role) if assignment is not None else None
+        old = self.vessels.get(request.id)
+        if old is not None:
+            # A lost or removed vessel rejoins under its id: simulated afresh, a new vessel
+            # with new counters and its own subscription; the old state writer goes with it.
+            self.destroy_publisher(old.publisher)
         vessel = self._add_vessel(request.id, role or 'left', state)
         self._publish_state(vessel)
         response.success = True
@@ -291,12 +297,16 @@ class SimulatorNode(Node):
             return error, None
         if self.done:
             return f'the run has ended ({self.reason})', None
-        if request.id in self.vessels:
-            return f'vessel {request.id!r} exists already (ids are never reused)', None
+        if request.id in self.vessels and self.vessels[request.id].active:
+            return (f'vessel {request.id!r} is simulated already (only an inactive one, lost '
+                    'or removed, can be spawned again)'), None
         if request.has_pose:
             values = (request.x, request.y, request.speed, request.heading)
             if not all(math.isfinite(v) for v in values):
                 return 'pose must be finite', None
+            if max(abs(request.x), abs(request.y)) > MAX_COORDINATE:
+                return (f'pose: x and y must be within {MAX_COORDINATE:g} m of the origin, got '
+                        f'({request.x!r}, {request.y!r})'), None
             if request.speed < 0.0:
                 return 'speed must be >= 0 m/s', None
             return '', np.array([request.x, request.y, request.speed,

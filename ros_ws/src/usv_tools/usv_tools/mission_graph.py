@@ -119,7 +119,11 @@ def graph_nodes(config, hold=False):
     formation = os.path.abspath(config.formation)
     vessels = os.path.abspath(config.vessels)
     return [
-        NodeSpec('manager', 'usv_manager', 'manager', parameters={'formation': formation}),
+        # Beside the bag, in the mission's output directory: a manager restarted by hand
+        # during the mission resumes from it.
+        NodeSpec('manager', 'usv_manager', 'manager', parameters={
+            'formation': formation, 'state_file': os.path.join(
+                os.path.dirname(os.path.abspath(config.bag)), 'manager_state.yaml')}),
         NodeSpec('simulator', 'usv_sim', 'simulator', parameters={
             'formation': formation, 'vessels': vessels,
             'goal': [float(config.goal[0]), float(config.goal[1])], 'mode': config.mode,
