@@ -92,9 +92,10 @@ from usv_graph.topics import SET_SLOT_SERVICE
 from usv_graph.topics import SIM_STATUS_TOPIC
 from usv_graph.topics import SPAWN_SERVICE
 from usv_graph.topics import state_topic
-from usv_graph.topics import vessel_id_error
+from usv_manager import membership
 from usv_manager import state_file
 from usv_manager.simulator_client import SimulatorClient
+from usv_manager.simulator_run import SimulatorRun
 import yaml
 
 _JOIN_ROLES = {JoinFormation.Request.ROLE_LEFT: LEFT_ROLE,
@@ -103,16 +104,6 @@ _JOIN_ROLES = {JoinFormation.Request.ROLE_LEFT: LEFT_ROLE,
 
 def _angle_check(value, _values=None):
     return None if math.isfinite(value) and 0.0 < value <= 180.0 else 'must be in (0, 180] deg'
-
-
-def _ids_check(value, _values=None):
-    bad = [(vid, vessel_id_error(vid)) for vid in value if vid and vessel_id_error(vid)]
-    return f'{bad[0][0]!r}: {bad[0][1]}' if bad else None
-
-
-def _allowed(values):
-    """Return the allow-list of ``allowed_ids`` as a set; empty: any id."""
-    return {vid for vid in values if vid}
 
 
 class ManagerNode(Node):
@@ -147,7 +138,8 @@ class ManagerNode(Node):
                 "followers' range in a turn at the leader's limit is reported on "
                 '/formation/alerts.', read_only=True)
         declare('allowed_ids', [''], 'Ids that may join (an automatic '
-                "id is picked from them too); empty or [''] = any id.", check=_ids_check)
+                "id is picked from them too); empty or [''] = any id.",
+                check=membership.check_allowed_ids)
         declare('state_file', '', 'YAML file the roster, revision, used and lost ids and the '
                 'goal are written to on every change; a restarted manager resumes from it '
                 "when the simulator's /sim/status shows the same run. Empty: no persistence.",
@@ -177,12 +169,7 @@ class ManagerNode(Node):
         self._published = {}
         self._assignment_pubs = {}
         self._state_subs = {}
-        # The simulator's run as the manager saw it: its newest step, and per vessel the step
-        # from which it is known to be simulated (a status older than a spawn lacks it).
-        self._sim_step = -1
-        self._in_sim = {}
-        self._spawned_at = {}
-        self._respawn = {}
+        self.run = SimulatorRun()
         self._state_error = None
         self.simulator_reports = False
         resumed = self._resume()
@@ -227,17 +214,8 @@ class ManagerNode(Node):
         got, status = wait_for_message(SimStatus, self, SIM_STATUS_TOPIC,
                                        qos_profile=LATCHED_QOS, time_to_wait=timeout)
         members = saved.formation.ids if saved.formation is not None else []
-        why = None
-        if not got:
-            why = f'no {SIM_STATUS_TOPIC} within simulator_timeout ({timeout:g} s)'
-        elif status.step < saved.step:
-            why = (f'the simulator is at step {status.step}, before the saved step '
-                   f'{saved.step}: a new run')
-        else:
-            simulated = {c.id for c in status.vessels}
-            absent = [vid for vid in members if vid not in simulated]
-            if absent:
-                why = f"saved members {absent} are not among the simulator's vessels"
+        why = (f'no {SIM_STATUS_TOPIC} within simulator_timeout ({timeout:g} s)' if not got
+               else state_file.other_run(saved, status.step, [c.id for c in status.vessels]))
         if why:
             self.get_logger().warning(f'state file {path} not resumed: {why}; starting from '
                                       "the 'formation' parameter")
@@ -258,7 +236,7 @@ class ManagerNode(Node):
             return
         try:
             state_file.save(path, state_file.ManagerState(
-                self.formation, self.revision, max(self.newest_step, self._sim_step, 0),
+                self.formation, self.revision, max(self.newest_step, self.run.step, 0),
                 self.goal, self.used_ids, self.gone))
             self._state_error = None
         except OSError as error:
@@ -396,58 +374,39 @@ class ManagerNode(Node):
 
     def _on_sim_status(self, msg):
         self.simulator_reports = True
-        simulated = {c.id for c in msg.vessels}
-        self._check_new_run(msg, simulated)
         members = self._members()
-        # A status from before a vessel's (re)spawn still carries its old, inactive counters.
-        lost = [c.id for c in msg.vessels if not c.active and c.id in members
-                and msg.step > self._spawned_at.get(c.id, -1)]
-        if lost:
-            self._lose(lost, 'the simulator stopped simulating it')
-        self._spawn_missing(simulated)
-
-    def _check_new_run(self, msg, simulated):
-        """Alert on a restarted simulator, restart the step bookkeeping, mark what it lacks."""
-        members = self._members()
-        went_back = msg.step < self._sim_step
-        # The status of the step a vessel was spawned at went out before the spawn.
-        absent = [vid for vid in members if vid in self._in_sim and vid not in simulated
-                  and (went_back or msg.step > self._in_sim[vid])]
-        if went_back or absent:
-            self._alert(f'the simulator runs a new run (step {msg.step} after '
-                        f'{self._sim_step}; it lacks {absent}): asking it to spawn them; '
+        lost, new_run = self.run.observe(msg.step, [(c.id, c.active) for c in msg.vessels],
+                                         members)
+        if new_run:
+            self._alert(f'the simulator runs a new run ({new_run}): asking it to spawn them; '
                         'the vessels it simulates continue', error=True)
             self.newest_step = self.status_step = -1
             self.last_seen = {}
             self._step_states = {}
-            self._in_sim = {}
-            self._spawned_at = {}
-            self._respawn.update(dict.fromkeys(absent))
-        self._sim_step = msg.step
-        for vid in simulated:
-            self._in_sim.setdefault(vid, msg.step)
+        if lost:
+            self._lose(lost, 'the simulator stopped simulating it')
+        self._spawn_missing({c.id for c in msg.vessels})
 
     def _spawn_missing(self, simulated):
         """Ask the simulator, once per status at most per vessel, for the members it lacks."""
         members = self._members()
-        for vid, future in list(self._respawn.items()):
+        for vid, future in list(self.run.to_spawn.items()):
             if vid in simulated or vid not in members:
-                del self._respawn[vid]
+                del self.run.to_spawn[vid]
                 continue
             if future is not None and not future.done():
                 continue
             if future is not None:
                 result = future.result()
                 if result is not None and result.success:
-                    self._in_sim[vid] = self._spawned_at[vid] = result.state.step
-                    del self._respawn[vid]
+                    self.run.spawned(vid, result.state.step)
                     self.get_logger().info(f'{vid} spawned in the new run')
                     continue
                 self.get_logger().warning(
                     f'spawn of {vid}: {result.reason if result else "no answer"}; retrying',
                     throttle_duration_sec=1.0)
             if self.simulator.spawn.service_is_ready():
-                self._respawn[vid] = self.simulator.spawn.call_async(
+                self.run.to_spawn[vid] = self.simulator.spawn.call_async(
                     self._spawn_request(self.formation.vessel(vid)))
 
     def _check_losses(self):
@@ -497,37 +456,17 @@ class ManagerNode(Node):
         self._apply(formation, f'{vessel_ids} lost')
 
     # --- services ---------------------------------------------------------------------------
-    def _next_free_id(self):
-        """Return the lowest unused ``usvN`` (with ``allowed_ids``: the lowest unused of them)."""
-        allowed = _allowed(self.params['allowed_ids'])
-        if allowed:
-            free = sorted(allowed - self.used_ids, key=natural_key)
-            return free[0] if free else None
-        number = 0
-        while f'usv{number}' in self.used_ids:
-            number += 1
-        return f'usv{number}'
-
     def _plan_join(self, request):
         """``(reason, None)`` for a refused join, else ``('', new formation, spec)``."""
-        vid = request.id or self._next_free_id()
+        allowed = membership.allowed_ids(self.params['allowed_ids'])
+        vid = request.id or membership.next_free_id(self.used_ids, allowed)
         if vid is None:
             return ('no automatic id left: every id of allowed_ids '
-                    f'{sorted(_allowed(self.params["allowed_ids"]), key=natural_key)} is or '
-                    'was in use'), None, None
-        error = vessel_id_error(vid)
-        if error:
-            return error, None, None
-        allowed = _allowed(self.params['allowed_ids'])
-        if allowed and vid not in allowed:
-            return (f'id {vid!r} is not in allowed_ids '
-                    f'{sorted(allowed, key=natural_key)}'), None, None
-        if vid in self._members():
-            return f'id {vid!r} is taken: it is an active member of the formation', None, None
+                    f'{sorted(allowed, key=natural_key)} is or was in use'), None, None
+        reason = membership.id_refusal(vid, self._members(), self.used_ids, self.gone, allowed)
+        if reason:
+            return reason, None, None
         rejoin = vid in self.gone
-        if vid in self.used_ids and not rejoin:
-            return (f'id {vid!r} is taken (automatic ids are never reused; only a lost or '
-                    'left vessel rejoins under its id)'), None, None
         if request.role == JoinFormation.Request.ROLE_LEADER:
             if self.formation is not None:
                 return (f'the formation has a leader already ({self.formation.leader.id}); '
@@ -543,7 +482,7 @@ class ManagerNode(Node):
             return 'the formation is empty: the first vessel must join as the leader', None, None
         follow = request.follow
         if not follow and rejoin:
-            follow = self._former_followed(vid)
+            follow = membership.former_followed(self.formation, vid, self.gone)
             if not follow:
                 return (f'{vid} may rejoin under its id, but the vessel it followed '
                         f'({self.gone[vid] or "none: it led"}) is not a member with a free '
@@ -577,13 +516,6 @@ class ManagerNode(Node):
         except FormationError as error:
             return str(error), None, None
 
-    def _former_followed(self, vid):
-        former = self.gone[vid]
-        if former not in self._members():
-            return None
-        taken = {v.role for v in self.formation.vessels if v.follow == former}
-        return former if len(taken) < 2 else None
-
     def _on_join(self, request, response):
         reason, formation, spec = self._plan_join(request)
         if not reason and request.spawn and not self.simulator.spawn.service_is_ready():
@@ -611,7 +543,7 @@ class ManagerNode(Node):
                 self.get_logger().warning(response.reason)
                 return response
             self.last_seen[spec.id] = max(self.newest_step, result.state.step)
-            self._in_sim[spec.id] = self._spawned_at[spec.id] = result.state.step
+            self.run.spawned(spec.id, result.state.step)
         response.accepted = True
         response.assignment = self._assignment(spec)
         self.get_logger().info(f'{spec.id} joined as {spec.role}'

@@ -68,3 +68,17 @@ def load(path):
     except FormationError as error:
         raise ValueError(str(error)) from None
     return state
+
+
+def other_run(saved, step, simulated):
+    """Why the simulator at ``step`` with vessels ``simulated`` runs another run, else None.
+
+    The same run has reached at least the saved step and still lists every saved member.
+    """
+    if step < saved.step:
+        return f'the simulator is at step {step}, before the saved step {saved.step}: a new run'
+    members = saved.formation.ids if saved.formation is not None else []
+    absent = [vid for vid in members if vid not in simulated]
+    if absent:
+        return f"saved members {absent} are not among the simulator's vessels"
+    return None
