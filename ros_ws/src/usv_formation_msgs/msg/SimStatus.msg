@@ -10,11 +10,12 @@ uint32 step
 # 'lockstep' or 'realtime'.
 string mode
 
-# True once the run ended (goal reached or step limit); the simulator then stops stepping
-# and stays up until it is shut down.
+# True once the run ended (goal reached, step limit, or no vessel left active); the
+# simulator then stops stepping and stays up until it is shut down.
 bool done
 
-# Why the run ended: 'goal' or 'max_steps'; empty while running.
+# Why the run ended: 'goal', 'max_steps' or 'no_vessels' (every vessel lost or removed);
+# empty while running.
 string reason
 
 # Leader's distance to the goal [m] at this sample (NaN without a leader).

@@ -19,5 +19,9 @@ uint32 rejected_step
 # Commands refused because an action was NaN or infinite.
 uint32 rejected_nonfinite
 
+# Commands refused because another writer than the vessel's bound one (the writer of its
+# first accepted command: its policy node) sent them on /<id>/cmd.
+uint32 rejected_writer
+
 # Integrated commands that had safe_fallback set.
 uint32 safe_fallback

@@ -16,10 +16,18 @@ for the current step. A vessel without a command for a sample holds heading and 
 (counted as missing); after ``lost_after`` such samples in a row it is declared lost and no
 longer published. A repeat of a vessel's last accepted command (a policy node answers a
 republished state again) is dropped silently; other commands for another step or with a
-non-finite action are refused and counted, never integrated. The run ends when the leader
-is within ``goal_tolerance`` of the goal or after ``max_steps``; the node then logs a
-summary, publishes a last ``/sim/status`` with ``done`` set, and stays up until it is shut
-down. With ``hold:=true`` the simulator publishes step 0, republishes it every
+non-finite action are refused and counted, never integrated. Each ``/<id>/cmd`` is bound
+to the writer of the first command accepted for the vessel; a command from any other writer
+is refused before it is even deserialized, counted (``rejected_writer``) and alerted once per
+writer on ``/formation/alerts``, unless the bound writer is gone from the topic (a policy
+node restarted under its id), in which case the new writer is bound. A vessel that has not
+sent its first command yet holds heading and speed without counting as missing until
+``sync_timeout`` after it was added. The run ends when the leader is within
+``goal_tolerance`` of the goal, after ``max_steps``, or when no vessel is left active (every
+one lost or removed); the node then logs a summary, publishes a last ``/sim/status`` with
+``done`` set, and stays up until it is shut down. ``/sim/sample_period`` (latched) carries
+the wall seconds per sample: ``1 / rate_factor`` in realtime, 0.0 in lockstep. With
+``hold:=true`` the simulator publishes step 0, republishes it every
 ``resend_period`` (answered or not) and takes its commands, but neither advances nor counts
 a timeout until ``/sim/start`` (std_srvs/Trigger) is called: the mission runner holds it so
 until its recorder has received from every writer of the graph.
@@ -32,7 +40,10 @@ from geometry_msgs.msg import PointStamped
 import numpy as np
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from usv_formation import kinematics
 from usv_formation import mdp
@@ -63,19 +74,23 @@ from usv_graph.parameters import positive
 from usv_graph.parameters import ValidatedParameters
 from usv_graph.paths import load_vessel_limits
 from usv_graph.paths import resolve_path
-from usv_graph.qos import COMMAND_QOS
+from usv_graph.qos import ALERTS_QOS
+from usv_graph.qos import BACKLOG_QOS
 from usv_graph.qos import LATCHED_QOS
 from usv_graph.qos import STATE_QOS
+from usv_graph.topics import ALERTS_TOPIC
 from usv_graph.topics import CLOCK_TOPIC
 from usv_graph.topics import command_topic
 from usv_graph.topics import GOAL_TOPIC
 from usv_graph.topics import REMOVE_SERVICE
 from usv_graph.topics import ROSTER_TOPIC
+from usv_graph.topics import SAMPLE_PERIOD_TOPIC
 from usv_graph.topics import SIM_STATUS_TOPIC
 from usv_graph.topics import SPAWN_SERVICE
 from usv_graph.topics import START_SERVICE
 from usv_graph.topics import state_topic
 from usv_graph.topics import vessel_id_error
+from usv_sim.command_reader import WriterAwareReader
 from usv_sim.latency import LatencyHistogram
 
 MODES = ('lockstep', 'realtime')
@@ -83,6 +98,18 @@ MODES = ('lockstep', 'realtime')
 LOCKSTEP_TIMEOUT_RANGE = (0.001, 600.0)
 # How often the lockstep wait and the realtime start are checked (wall s).
 _TICK = 0.02
+# Commands from a writer other than the bound one look the graph up (is the bound writer
+# still there?) at most this often per vessel (wall s): a flood costs one look-up a second.
+_WRITER_CHECK_PERIOD = 1.0
+# The command reader keeps every sample it has not taken yet (KEEP_LAST 10000, compatible
+# with the writers' depth 10): with depth 10, a flood of another writer's samples between
+# two drains would push the vessel's own command out of the history before it is read.
+COMMAND_READER_QOS = BACKLOG_QOS
+
+
+def writer_name(gid):
+    """Return a writer GID as hex, for logs and alerts."""
+    return gid.hex() if gid is not None else 'none'
 
 
 def free_slot(followed, side, distance, angle, others, clearance):
@@ -110,14 +137,21 @@ class _Vessel:
         self.role = role
         self.state = np.asarray(state, dtype=float)
         self.active = True
+        self.added_at = time.monotonic()
         self.synced = False
+        # GID of the writer whose commands this vessel takes (None until the first one is
+        # accepted), the other writers already alerted, and when the graph may be looked up
+        # next for whether the bound writer is still there.
+        self.writer = None
+        self.alerted_writers = set()
+        self.next_writer_check = 0.0
         self.pending = None
         self.accepted = None
         self.published_at = None
         self.streak = 0
         self.counters = VesselCounters(id=vessel_id, active=True)
         self.publisher = None
-        self.subscription = None
+        self.reader = None
 
 
 class SimulatorNode(Node):
@@ -193,6 +227,8 @@ class SimulatorNode(Node):
         self._started = self.mode == 'lockstep'
 
         self._clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, 10)
+        self._period_pub = self.create_publisher(Float64, SAMPLE_PERIOD_TOPIC, LATCHED_QOS)
+        self._alerts_pub = self.create_publisher(String, ALERTS_TOPIC, ALERTS_QOS)
         self._status_pub = self.create_publisher(SimStatus, SIM_STATUS_TOPIC,
                                                  LATCHED_QOS)
         self._goal_pub = self.create_publisher(PointStamped, GOAL_TOPIC,
@@ -206,6 +242,7 @@ class SimulatorNode(Node):
             for spec, state in zip(formation.vessels, formation.initial_state()):
                 self._add_vessel(spec.id, spec.role, state)
         self._publish_goal()
+        self._publish_sample_period()
         self._tick_timer = steady_timer(self, _TICK, self._on_tick)
         self._publish_step()
         self.get_logger().info(
@@ -224,8 +261,14 @@ class SimulatorNode(Node):
         if 'goal' in names:
             self._publish_goal()
             self.get_logger().info(f'goal changed to {self.goal}')
-        if 'rate_factor' in names and self._realtime_timer is not None:
-            self._start_realtime_timer()
+        if 'rate_factor' in names:
+            if self._realtime_timer is not None:
+                self._start_realtime_timer()
+            self._publish_sample_period()
+
+    def _publish_sample_period(self):
+        period = 1.0 / self.params.values['rate_factor'] if self.mode == 'realtime' else 0.0
+        self._period_pub.publish(Float64(data=period))
 
     def _publish_goal(self):
         msg = PointStamped()
@@ -239,9 +282,9 @@ class SimulatorNode(Node):
         vessel = _Vessel(vessel_id, role, state)
         vessel.publisher = self.create_publisher(
             VesselState, state_topic(vessel_id), STATE_QOS)
-        vessel.subscription = self.create_subscription(
-            VesselCommand, command_topic(vessel_id),
-            lambda msg, vid=vessel_id: self._on_command(vid, msg), COMMAND_QOS)
+        vessel.reader = WriterAwareReader(
+            self, VesselCommand, command_topic(vessel_id), COMMAND_READER_QOS,
+            lambda gid, data, v=vessel: self._on_command(v, gid, data))
         self.vessels[vessel_id] = vessel
         return vessel
 
@@ -249,9 +292,17 @@ class SimulatorNode(Node):
         vessel.active = False
         vessel.counters.active = False
         vessel.pending = None
-        self.destroy_subscription(vessel.subscription)
-        vessel.subscription = None
+        vessel.reader.destroy()
+        vessel.reader = None
         self.get_logger().warning(f'vessel {vessel.id} {why}; it is no longer simulated')
+
+    def destroy_node(self):
+        """Destroy the command readers (not the node's own entities), then the node."""
+        for vessel in self.vessels.values():
+            if vessel.reader is not None:
+                vessel.reader.destroy()
+                vessel.reader = None
+        return super().destroy_node()
 
     def _active(self):
         return [v for v in self.vessels.values() if v.active]
@@ -333,14 +384,29 @@ class SimulatorNode(Node):
             return response
         self._deactivate(vessel, 'was removed')
         response.success = True
+        if not self._active():
+            self._finish('no_vessels')
+            self._status_pub.publish(self.status())
+            self._log_summary()
         self._maybe_advance()
         return response
 
     # --- commands and stepping ----------------------------------------------------------------
-    def _on_command(self, vessel_id, msg):
-        vessel = self.vessels[vessel_id]
+    def _on_command(self, vessel, writer, data):
         if self.done or not vessel.active:
             return
+        if vessel.writer is not None and writer != vessel.writer and not self._rebound(
+                vessel, writer):
+            self._refuse_writer(vessel, writer)
+            return
+        try:
+            msg = deserialize_message(data, VesselCommand)
+        except (RuntimeError, ValueError) as error:
+            # Not seen from a writer of the same type; a broken one must not end the node.
+            self.get_logger().warning(f'command of {vessel.id} refused: malformed ({error})',
+                                      throttle_duration_sec=1.0)
+            return
+        vessel_id = vessel.id
         counters = vessel.counters
         answer = (msg.step, msg.acceleration, msg.turn_rate, msg.safe_fallback)
         if msg.id == vessel_id and answer == vessel.accepted:
@@ -368,7 +434,40 @@ class SimulatorNode(Node):
         vessel.pending = (msg.acceleration, msg.turn_rate, msg.safe_fallback)
         vessel.accepted = answer
         vessel.synced = True
+        if vessel.writer is None:
+            vessel.writer = writer
+            self.get_logger().info(f'vessel {vessel_id}: commands bound to writer '
+                                   f'{writer_name(writer)}')
         self._maybe_advance()
+
+    def _rebound(self, vessel, writer):
+        """Bind ``writer`` if the bound writer has left the topic; return True if so."""
+        now = time.monotonic()
+        if now < vessel.next_writer_check:
+            return False
+        vessel.next_writer_check = now + _WRITER_CHECK_PERIOD
+        present = {bytes(info.endpoint_gid)
+                   for info in self.get_publishers_info_by_topic(command_topic(vessel.id))}
+        if vessel.writer in present:
+            return False
+        self.get_logger().info(
+            f'vessel {vessel.id}: its command writer {writer_name(vessel.writer)} has left '
+            f'{command_topic(vessel.id)}; commands bound to the next writer '
+            f'{writer_name(writer)} (its policy node restarted under its id)')
+        vessel.writer = writer
+        return True
+
+    def _refuse_writer(self, vessel, writer):
+        vessel.counters.rejected_writer += 1
+        text = (f'simulator: commands for {vessel.id} from writer {writer_name(writer)} '
+                f'refused: {command_topic(vessel.id)} is bound to the writer of its policy '
+                f'node ({writer_name(vessel.writer)})')
+        if writer not in vessel.alerted_writers:
+            vessel.alerted_writers.add(writer)
+            self.get_logger().error(text)
+            self._alerts_pub.publish(String(data=text))
+        else:
+            self.get_logger().warning(text, throttle_duration_sec=5.0)
 
     def _maybe_advance(self):
         active = self._active()
@@ -416,7 +515,9 @@ class SimulatorNode(Node):
     def _on_realtime_sample(self):
         if self.done:
             return
-        missing = [v for v in self._active() if v.pending is None]
+        now = time.monotonic()
+        missing = [v for v in self._active()
+                   if v.pending is None and not self._starting(v, now)]
         if missing:
             self._log_missing(missing, 'sample time is up')
         self._advance()
@@ -429,6 +530,10 @@ class SimulatorNode(Node):
                 'heading and speed')
         self._missing_logged = ids
 
+    def _starting(self, vessel, now):
+        """Return True while a vessel without a first command is in its start-up grace."""
+        return not vessel.synced and now - vessel.added_at < self.params.values['sync_timeout']
+
     def _advance(self):
         """Integrate every active vessel from sample k to k + 1 and publish k + 1."""
         active = self._active()
@@ -436,10 +541,15 @@ class SimulatorNode(Node):
             return
         if all(v.pending is not None for v in active):
             self._missing_logged = frozenset()
+        now = time.monotonic()
         accel = np.zeros(len(active))
         turn_rate = np.zeros(len(active))
         for i, vessel in enumerate(active):
             if vessel.pending is None:
+                if self._starting(vessel, now):
+                    # Still starting up (realtime samples on without it): it holds heading
+                    # and speed, and neither counts as missing nor moves towards lost.
+                    continue
                 vessel.counters.missing += 1
                 vessel.streak += 1
                 continue
@@ -460,6 +570,8 @@ class SimulatorNode(Node):
         distance = self._goal_distance()
         if distance <= self.params.values['goal_tolerance']:
             self._finish('goal')
+        elif not self._active():
+            self._finish('no_vessels')
         elif self.step >= self.params.values['max_steps']:
             self._finish('max_steps')
         self._publish_step()
@@ -516,7 +628,8 @@ class SimulatorNode(Node):
         status = self.status()
         counters = ', '.join(
             f'{c.id}: {c.commands} cmds, {c.missing} missing, {c.rejected_step} wrong-step, '
-            f'{c.rejected_nonfinite} non-finite, {c.safe_fallback} safe'
+            f'{c.rejected_nonfinite} non-finite, {c.rejected_writer} foreign-writer, '
+            f'{c.safe_fallback} safe'
             f'{"" if c.active else " (lost/removed)"}' for c in status.vessels)
         self.get_logger().info(
             f'run ended at step {self.step} ({self.reason}), leader {status.goal_distance:.2f} m '
