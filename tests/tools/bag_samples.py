@@ -109,6 +109,7 @@ def write_run_bag(path, formation, goal, states, storage='mcap', command_filter=
                 done=True, reason='goal', goal_distance=0.0,
                 vessels=[counters(**({'id': v.id, 'active': True, 'commands': 0, 'missing': 0,
                                       'rejected_step': 0, 'rejected_nonfinite': 0,
+                                      'rejected_writer': 0,
                                       'safe_fallback': 0} | sim_counters.get(v.id, {})))
                          for v in formation.vessels],
                 latency_p50_ms=1.0, latency_p99_ms=1.0, latency_max_ms=1.0)

@@ -43,7 +43,7 @@ def test_analyzer_equals_evaluator_on_a_synthetic_bag(tmp_path, storage):
     analyzed = json.loads(out.read_text())['runs'][0]
     assert_same_figures(analyzed, runs[0])
     assert analyzed['commands']['usv3'] == {'count': states.shape[0] - 1, 'safe_fallback': 0,
-                                            'missing': 0, 'late': 0}
+                                            'missing': 0, 'late': 0, 'foreign': 0}
     evaluator_plots = _plots(tmp_path / 'evaluator_plots')
     assert len(evaluator_plots) == 2
     assert _plots(tmp_path / 'plots') == evaluator_plots
@@ -83,7 +83,7 @@ def test_analyzer_counts_fallback_missing_and_late_commands(tmp_path):
     assert run['commands']['usv1']['safe_fallback'] == 2
     assert run['commands']['usv2']['missing'] == 1
     assert run['commands']['usv0'] == {'count': 20, 'safe_fallback': 0, 'missing': 0,
-                                       'late': 1}
+                                       'late': 1, 'foreign': 0}
     assert (run['safe_fallback_commands'], run['missing_commands'],
             run['late_commands']) == (2, 1, 1)
 
@@ -100,13 +100,15 @@ def test_analyzer_prefers_the_simulators_own_command_counters(tmp_path):
         return 'late' if vessel_id == 'usv0' and step == 2 else 'ok'
 
     bag = write_run_bag(tmp_path / 'bag', formation, goal, states, 'mcap', commands,
-                        sim_counters={'usv1': {'missing': 2, 'rejected_step': 3}})
+                        sim_counters={'usv1': {'missing': 2, 'rejected_step': 3,
+                                               'rejected_writer': 4}})
     run, *_ = analyze(bag)
     assert run['commands']['usv0'] == {'count': 10, 'safe_fallback': 0, 'missing': 0,
-                                       'late': 0}
+                                       'late': 0, 'foreign': 0}
     assert run['commands']['usv1'] == {'count': 10, 'safe_fallback': 0, 'missing': 2,
-                                       'late': 3}
-    assert (run['missing_commands'], run['late_commands']) == (2, 3)
+                                       'late': 3, 'foreign': 4}
+    assert (run['missing_commands'], run['late_commands'],
+            run['foreign_commands']) == (2, 3, 4)
 
 
 def test_analyzer_command_line_errors_are_one_line(tmp_path):

@@ -17,16 +17,19 @@ the goal come from the latched ``/formation/roster`` in the bag, or from ``--for
 missing commands and late commands. When the bag holds the simulator's latched
 ``/sim/status``, its own counters are used: a sample integrated without a command of that
 vessel is missing, a command refused because its step was no longer the current one is
-late. The recorder's receive times cannot tell that: in lockstep a command reaches the
+late, and a command refused because it came from another writer than the vessel's own
+policy node is foreign (only the simulator can tell that). The recorder's receive times
+cannot tell the first two: in lockstep a command reaches the
 simulator before the next state is published, but it may reach the recorder after it. Bags
 without ``/sim/status`` (another simulator's) fall back to what the bag shows: a state sample
 0..S-1 with no command for its step is missing, a command for step k recorded after that
-vessel's state k+1 (or for a step with no state) is late.
+vessel's state k+1 (or for a step with no state) is late, and none is foreign.
 
 The JSON is the evaluator's ``{"runs": [run]}``; the run has, beside the evaluator's keys,
 ``"bag"``, ``"vessels"`` (ids in array order) and ``"commands": {id: {"count",
-"safe_fallback", "missing", "late"}}`` with their totals ``"safe_fallback_commands"``,
-``"missing_commands"``, ``"late_commands"``.
+"safe_fallback", "missing", "late", "foreign"}}`` with their totals
+``"safe_fallback_commands"``, ``"missing_commands"``, ``"late_commands"``,
+``"foreign_commands"``.
 """
 
 import argparse
@@ -167,7 +170,7 @@ def run_states(formation, recording):
 
 
 def command_counts(formation, recording, total_steps):
-    """Per vessel: commands, safe fallbacks, missing and late commands over steps 0..S-1."""
+    """Per vessel: commands, safe fallbacks, missing, late, foreign commands over 0..S-1."""
     counts = {}
     for vessel in formation.vessels:
         commands = recording.commands.get(vessel.id, [])
@@ -178,8 +181,10 @@ def command_counts(formation, recording, total_steps):
         }
         simulator = (recording.sim_counters or {}).get(vessel.id)
         if simulator is not None:
+            # A bag recorded before the simulator counted foreign writers lacks the field.
             counts[vessel.id].update(missing=int(simulator.missing),
-                                     late=int(simulator.rejected_step))
+                                     late=int(simulator.rejected_step),
+                                     foreign=int(getattr(simulator, 'rejected_writer', 0)))
             continue
         state_times = recording.state_times.get(vessel.id, {})
         late = 0
@@ -188,7 +193,7 @@ def command_counts(formation, recording, total_steps):
             if step not in state_times or (following is not None and timestamp > following):
                 late += 1
         counts[vessel.id].update(missing=sum(1 for k in range(total_steps) if k not in answered),
-                                 late=late)
+                                 late=late, foreign=0)
     return counts
 
 
@@ -225,7 +230,8 @@ def analyze(bag, formation=None, goal=None, controller='recorded', limits=None,
            'bag': str(bag), 'vessels': formation.ids, 'commands': commands,
            'safe_fallback_commands': sum(c['safe_fallback'] for c in commands.values()),
            'missing_commands': sum(c['missing'] for c in commands.values()),
-           'late_commands': sum(c['late'] for c in commands.values())}
+           'late_commands': sum(c['late'] for c in commands.values()),
+           'foreign_commands': sum(c['foreign'] for c in commands.values())}
     return run, formation, goal, states
 
 
@@ -241,7 +247,7 @@ def format_table(run, formation):
         f" in {run['steps']} steps, time ratio {run['leader_time_ratio']:.3f}, "
         f"min separation {run['min_separation_m']:.1f} m",
         f"{'vessel':<8} {'role':<6} {'follows':<8} {'|d err| m':>9} {'|a err| deg':>11} "
-        f"{'settle':>6} {'cmds':>5} {'fallback':>8} {'missing':>7} {'late':>5}",
+        f"{'settle':>6} {'cmds':>5} {'fallback':>8} {'missing':>7} {'late':>5} {'foreign':>7}",
     ]
     for vessel in formation.vessels:
         errors = run['followers'].get(vessel.id)
@@ -254,11 +260,12 @@ def format_table(run, formation):
                       f"{_settle(errors['settle_step']):>6}")
         lines.append(f"{vessel.id:<8} {vessel.role:<6} {vessel.follow or '-':<8} {metric} "
                      f"{cmd['count']:>5} {cmd['safe_fallback']:>8} {cmd['missing']:>7} "
-                     f"{cmd['late']:>5}")
+                     f"{cmd['late']:>5} {cmd['foreign']:>7}")
     lines.append('errors: mean over the second half of the run; settle: first step after '
                  'which |d err| < 10 % of the slot distance and |a err| < 5 deg')
     lines.append(f"safe-fallback commands {run['safe_fallback_commands']}, missing "
-                 f"{run['missing_commands']}, late {run['late_commands']}")
+                 f"{run['missing_commands']}, late {run['late_commands']}, foreign "
+                 f"{run['foreign_commands']}")
     return '\n'.join(lines)
 
 
