@@ -63,11 +63,15 @@ class Run:
         LOGS.mkdir(parents=True, exist_ok=True)
 
     def start(self, *args):
-        log = LOGS / f'{len(self.processes):02d}_{args[1]}.log'
+        """Start ``ros2 run *args``, logging to LOGS/NN_<executable>.log."""
+        return self.start_command(args[1], ['ros2', 'run', *args])
+
+    def start_command(self, name, command, env=None):
+        """Start ``command`` (a list) with ``env``, logging to LOGS/NN_<name>.log."""
+        log = LOGS / f'{len(self.processes):02d}_{name}.log'
         with open(log, 'w', encoding='utf-8') as stream:
-            process = subprocess.Popen(['ros2', 'run', *args], cwd=ROOT,
-                                       stdin=subprocess.DEVNULL, stdout=stream, stderr=stream,
-                                       start_new_session=True)
+            process = subprocess.Popen(command, cwd=ROOT, env=env, stdin=subprocess.DEVNULL,
+                                       stdout=stream, stderr=stream, start_new_session=True)
         process.log = log
         self.processes.append(process)
         return process

@@ -5,16 +5,24 @@ the timestamps and sequence numbers), and the EventsExecutor cannot call a callb
 takes a MessageInfo at all. rcl's take does fill it in (``rmw_message_info_t``), so this
 reader owns an rcl subscription that no executor waits on and takes from it through ctypes:
 
-- rmw calls a C callback (on a DDS thread) when samples arrive; that callback only schedules
-  one drain task on the node's executor (at most one pending at a time), which both
-  executors run thread-safely;
-- the drain takes every sample serialized, with its message info, and passes the writer's
-  GID (16 bytes, the same as ``endpoint_gid`` of ``Node.get_publishers_info_by_topic``) and
-  the CDR bytes to the handler, which can refuse a sample before paying to deserialize it.
+- rmw calls a callback on the DDS receive thread when samples arrive. That callback is libc's
+  ``eventfd_write`` itself, with the reader's eventfd as its user data (rmw calls it as
+  ``callback(user_data, count)``, which on the x86-64 and AArch64 calling conventions is
+  ``eventfd_write(fd, count)``): no Python, so the DDS thread never waits for the GIL. A
+  Python callback there would, once per sample, and a flood of one writer's samples would
+  then hold up every other sample and discovery message of the process behind it;
+- a waker thread blocks on the eventfd and schedules one drain task on the node's executor
+  (at most one pending at a time; both executors take tasks from other threads);
+- the drain takes up to ``_BATCH`` samples serialized, with their message info, and passes
+  each writer's GID (16 bytes, the same as ``endpoint_gid`` of
+  ``Node.get_publishers_info_by_topic``) and the CDR bytes to the handler, which can refuse
+  a sample before paying to deserialize it; with more waiting it schedules itself again, so
+  the executor's other work runs between batches.
 """
 
 import ctypes
 import os
+import threading
 
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.type_support import check_is_valid_msg_type
@@ -24,6 +32,8 @@ _GID_SIZE = 16
 _RET_OK = 0
 _RET_TAKE_FAILED = 401
 _INITIAL_CAPACITY = 1024
+# Samples taken per drain task: a flood is read in slices, other callbacks run between them.
+_BATCH = 200
 
 
 class _Allocator(ctypes.Structure):
@@ -57,9 +67,11 @@ _libraries = None
 
 
 def _load():
-    """Return librcl and librcutils as rclpy loaded them (RTLD_NOLOAD: the same copies)."""
+    """Return librcl, librcutils (as rclpy loaded them: RTLD_NOLOAD) and eventfd_write."""
     global _libraries
     if _libraries is None:
+        libc = ctypes.CDLL(None)
+        notify = ctypes.cast(libc.eventfd_write, _EVENT_CALLBACK)
         rcl = ctypes.CDLL('librcl.so', mode=os.RTLD_NOLOAD)
         rcutils = ctypes.CDLL('librcutils.so', mode=os.RTLD_NOLOAD)
         rcutils.rcutils_get_default_allocator.restype = _Allocator
@@ -71,7 +83,7 @@ def _load():
             ctypes.POINTER(_MessageInfo), ctypes.c_void_p]
         rcl.rcl_subscription_set_on_new_message_callback.argtypes = [
             ctypes.c_void_p, _EVENT_CALLBACK, ctypes.c_void_p]
-        _libraries = rcl, rcutils
+        _libraries = rcl, rcutils, notify
     return _libraries
 
 
@@ -79,7 +91,7 @@ class WriterAwareReader:
     """Reads ``topic`` of ``msg_type``; ``handler(gid, data)`` for every sample taken."""
 
     def __init__(self, node, msg_type, topic, qos_profile, handler):
-        self._rcl, self._rcutils = _load()
+        self._rcl, self._rcutils, notify = _load()
         self._node = node
         self._handler = handler
         check_is_valid_msg_type(msg_type)
@@ -95,16 +107,24 @@ class WriterAwareReader:
         self._info = _MessageInfo()
         self._drain_pending = False
         self.topic = topic
-        # Kept referenced: rmw holds only the C pointer of the ctypes callback.
-        self._callback = _EVENT_CALLBACK(self._on_new_samples)
+        self._wakeup = os.eventfd(0, os.EFD_CLOEXEC)
+        self._waker = threading.Thread(target=self._wait_for_samples, daemon=True,
+                                       name=f'waker {topic}')
+        self._waker.start()
         with self._subscription:
             self._rcl.rcl_subscription_set_on_new_message_callback(
-                self._subscription.pointer, self._callback, None)
+                self._subscription.pointer, notify, ctypes.c_void_p(self._wakeup))
 
-    def _on_new_samples(self, _user_data, _count):
-        # On a DDS thread: hand the work to the executor, once per batch of arrivals.
+    def _wait_for_samples(self):
+        while True:
+            os.eventfd_read(self._wakeup)  # blocks without the GIL
+            if self._subscription is None:
+                return
+            self._schedule()
+
+    def _schedule(self):
         executor = self._node.executor
-        if self._drain_pending or executor is None or self._subscription is None:
+        if self._drain_pending or executor is None:
             return
         self._drain_pending = True
         try:
@@ -115,33 +135,44 @@ class WriterAwareReader:
 
     def _drain(self):
         self._drain_pending = False
-        self.take_all()
+        if self.take(_BATCH) == _BATCH:
+            self._schedule()
 
-    def take_all(self):
-        """Take every sample waiting in the reader's history and hand each to the handler."""
-        while self._subscription is not None:
+    def matched_writers(self):
+        """Return how many writers the reader is matched with (DDS matching, not the graph)."""
+        with self._subscription:
+            return self._subscription.get_publisher_count()
+
+    def take(self, limit):
+        """Take up to ``limit`` waiting samples, hand each to the handler; return the count."""
+        taken = 0
+        while self._subscription is not None and taken < limit:
             with self._subscription:
                 ret = self._rcl.rcl_take_serialized_message(
                     self._subscription.pointer, ctypes.byref(self._buffer),
                     ctypes.byref(self._info), None)
             if ret == _RET_TAKE_FAILED:
-                return
+                break
             if ret != _RET_OK:
                 self._node.get_logger().error(
                     f'taking a sample of {self.topic} failed (rcl error {ret})',
                     throttle_duration_sec=1.0)
-                return
+                break
+            taken += 1
             data = ctypes.string_at(self._buffer.buffer, self._buffer.buffer_length)
             self._handler(bytes(self._info.publisher_gid.data), data)
+        return taken
 
     def destroy(self):
-        """Stop the notifications (waiting for one in progress), then the subscription."""
+        """Stop the notifications and the waker thread, then destroy the subscription."""
         if self._subscription is None:
             return
         subscription, self._subscription = self._subscription, None
-        # ctypes lets go of the GIL here, so a notification that waits for it can finish.
         with subscription:
             self._rcl.rcl_subscription_set_on_new_message_callback(
                 subscription.pointer, _NO_CALLBACK, None)
+        os.eventfd_write(self._wakeup, 1)
+        self._waker.join()
+        os.close(self._wakeup)
         subscription.destroy_when_not_in_use()
         self._rcutils.rcutils_uint8_array_fini(ctypes.byref(self._buffer))

@@ -98,9 +98,10 @@ MODES = ('lockstep', 'realtime')
 LOCKSTEP_TIMEOUT_RANGE = (0.001, 600.0)
 # How often the lockstep wait and the realtime start are checked (wall s).
 _TICK = 0.02
-# Commands from a writer other than the bound one look the graph up (is the bound writer
-# still there?) at most this often per vessel (wall s): a flood costs one look-up a second.
+# Commands from a writer other than the bound one check whether the bound writer is still
+# matched at most this often per vessel (wall s), and are logged at most this often.
 _WRITER_CHECK_PERIOD = 1.0
+_REFUSAL_LOG_PERIOD = 5.0
 # The command reader keeps every sample it has not taken yet (KEEP_LAST 10000, compatible
 # with the writers' depth 10): with depth 10, a flood of another writer's samples between
 # two drains would push the vessel's own command out of the history before it is read.
@@ -144,6 +145,7 @@ class _Vessel:
         # next for whether the bound writer is still there.
         self.writer = None
         self.alerted_writers = set()
+        self.refusal_logged = -math.inf
         self.next_writer_check = 0.0
         self.pending = None
         self.accepted = None
@@ -441,14 +443,18 @@ class SimulatorNode(Node):
         self._maybe_advance()
 
     def _rebound(self, vessel, writer):
-        """Bind ``writer`` if the bound writer has left the topic; return True if so."""
+        """Bind ``writer`` if the bound writer is no longer matched; return True if so.
+
+        ``writer`` is matched (its sample came), so the bound one has left exactly when the
+        reader matches one writer only. The count is the reader's own DDS matching; the
+        graph cache (``get_publishers_info_by_topic``) was seen to list no writer of a
+        flooded topic at all, so it cannot decide this.
+        """
         now = time.monotonic()
         if now < vessel.next_writer_check:
             return False
         vessel.next_writer_check = now + _WRITER_CHECK_PERIOD
-        present = {bytes(info.endpoint_gid)
-                   for info in self.get_publishers_info_by_topic(command_topic(vessel.id))}
-        if vessel.writer in present:
+        if vessel.reader.matched_writers() != 1:
             return False
         self.get_logger().info(
             f'vessel {vessel.id}: its command writer {writer_name(vessel.writer)} has left '
@@ -458,16 +464,23 @@ class SimulatorNode(Node):
         return True
 
     def _refuse_writer(self, vessel, writer):
+        # The cheap path of a flood: a count, and text only for an alert or a throttled log.
         vessel.counters.rejected_writer += 1
+        now = time.monotonic()
+        first = writer not in vessel.alerted_writers
+        if not first and now - vessel.refusal_logged < _REFUSAL_LOG_PERIOD:
+            return
+        vessel.refusal_logged = now
         text = (f'simulator: commands for {vessel.id} from writer {writer_name(writer)} '
                 f'refused: {command_topic(vessel.id)} is bound to the writer of its policy '
                 f'node ({writer_name(vessel.writer)})')
-        if writer not in vessel.alerted_writers:
+        if first:
             vessel.alerted_writers.add(writer)
             self.get_logger().error(text)
             self._alerts_pub.publish(String(data=text))
         else:
-            self.get_logger().warning(text, throttle_duration_sec=5.0)
+            self.get_logger().warning(f'{text}; {vessel.counters.rejected_writer} refused '
+                                      'so far')
 
     def _maybe_advance(self):
         active = self._active()
