@@ -180,6 +180,18 @@ class Monitor:
             self.executor.spin_once(timeout_sec=0.1)
 
 
+def finish(monitor, result, out):
+    """Write ``result`` (with the load average now) as JSON to ``out``; stop the monitor."""
+    result['machine']['load_average_end'] = os.getloadavg()
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    Path(out).write_text(json.dumps(result, indent=2) + '\n')
+    print(f'wrote {out}')
+    monitor.executor.shutdown()
+    monitor.node.destroy_node()
+    monitor.rclpy.shutdown()
+    return 0
+
+
 def wait_started(process, text, timeout=60.0):
     """Block until the process logs ``text``."""
     deadline = time.monotonic() + timeout
@@ -310,14 +322,7 @@ def main():
             'rss_mb_per_process': [round(m, 1) for m in memory], 'cpu_ms_per_step': cpu,
             'reference_cpu_ms': reference, 'steal_share': steal_share(ticks)}
         print(json.dumps(result['realtime']), flush=True)
-    result['machine']['load_average_end'] = os.getloadavg()
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=2) + '\n')
-    print(f'wrote {args.out}')
-    monitor.executor.shutdown()
-    monitor.node.destroy_node()
-    monitor.rclpy.shutdown()
-    return 0
+    return finish(monitor, result, args.out)
 
 
 if __name__ == '__main__':

@@ -36,6 +36,7 @@ import sys
 import time
 
 from bench_graph import cpu_ticks
+from bench_graph import finish
 from bench_graph import Monitor
 from bench_graph import reference_cpu_ms
 from bench_graph import Run
@@ -239,14 +240,7 @@ def main():
                         entry['steps_per_s'] / max(quiet['steps_per_s'], 1e-9), 3)
                 result['runs'].append(entry)
                 print(json.dumps(entry), flush=True)
-    result['machine']['load_average_end'] = os.getloadavg()
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=2) + '\n')
-    print(f'wrote {args.out}')
-    monitor.executor.shutdown()
-    monitor.node.destroy_node()
-    monitor.rclpy.shutdown()
-    return 0
+    return finish(monitor, result, args.out)
 
 
 if __name__ == '__main__':
