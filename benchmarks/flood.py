@@ -4,7 +4,7 @@
 
     source activate.sh
     python benchmarks/flood.py                    # writes output/flood.json
-    python benchmarks/flood.py --baseline main --modes lockstep
+    python benchmarks/flood.py --baseline 59afb99 --modes lockstep
 
 case3 with the classical controller, one process per vessel, in lockstep and in realtime
 (rate_factor 1). Each run lets the graph reach step 10, then measures a window of
@@ -202,8 +202,9 @@ def run_case(monitor, pythonpath, mode, flood, args):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--baseline', default='main',
-                        help='git revision whose usv_sim is the baseline (default: main)')
+    parser.add_argument('--baseline', default='',
+                        help='git revision whose usv_sim is the baseline (default: where '
+                        'this branch left main, so that the rest of the graph matches it)')
     parser.add_argument('--modes', default='lockstep,realtime')
     parser.add_argument('--variants', default='baseline,new,new_depth10')
     parser.add_argument('--rate', type=float, default=1000.0, help='rogue commands per s')
@@ -219,6 +220,10 @@ def main():
         lease = lease_domain('flood')  # held until this process exits
         os.environ['ROS_DOMAIN_ID'] = str(lease.domain_id)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if not args.baseline:
+        args.baseline = subprocess.run(['git', 'merge-base', 'HEAD', 'main'], cwd=ROOT,
+                                       check=True, capture_output=True,
+                                       text=True).stdout.strip()
     variants = prepare_simulators(args.baseline)
     monitor = Monitor()
     result = {'machine': {'cpus': os.cpu_count(), 'platform': platform.platform(),
