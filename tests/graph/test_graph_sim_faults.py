@@ -31,7 +31,8 @@ def test_a_rogue_writer_is_refused_and_a_graph_without_vessels_ends(launch, watc
     """A second writer on /usv1/cmd answers every state with a plausible command.
 
     Each of its commands is refused (counted, alerted once), so the run equals the offline
-    evaluator's; then every policy process stops and the run ends with 'no_vessels'.
+    evaluator's; usv1's node restarts and its new writer is bound; then every policy process
+    stops and the run ends with 'no_vessels'.
     """
     from rclpy.qos import QoSProfile
     from rclpy.qos import ReliabilityPolicy
@@ -71,6 +72,19 @@ def test_a_rogue_writer_is_refused_and_a_graph_without_vessels_ends(launch, watc
     rogue = None
     watcher.spin_until(lambda: watcher.step >= sent[-1] + 2, graph)
     before = watcher.step
+
+    # usv1's node restarts under its id: lockstep waits for it, and the simulator binds the
+    # new node's writer once the old one has left the topic.
+    assert set_parameter(ros_harness, node, '/simulator', 'lockstep_timeout', 60.0).successful
+    old = graph.policies.pop('usv1')
+    old._signal_group(signal.SIGINT)
+    assert old.wait() == 0, old.describe()
+    graph.start_policies(ids=['usv1'])
+    graph.sim.wait_for_line(r'vessel usv1: its command writer \w+ has left /usv1/cmd; '
+                            r'commands bound to the next writer')
+    watcher.spin_until(lambda: watcher.counters()['usv1'].commands >= before + 5, graph)
+    assert [c.missing for c in watcher.counters().values()] == [0, 0, 0]
+
     # The lost vessels need not be waited for as long as the live ones were.
     assert set_parameter(ros_harness, node, '/simulator', 'lockstep_timeout', 0.5).successful
     policies = list(graph.policies.values())
@@ -85,6 +99,8 @@ def test_a_rogue_writer_is_refused_and_a_graph_without_vessels_ends(launch, watc
     assert status.reason == 'no_vessels', graph.describe()
     counters = watcher.counters()
     assert not any(c.active for c in counters.values()), counters
+    # Each one missed a single sample (lost_after 1): the last before it was declared lost.
+    assert [c.missing for c in counters.values()] == [1, 1, 1], counters
     assert 1 <= counters['usv1'].rejected_writer <= len(sent), (counters['usv1'], len(sent))
     assert [c.rejected_writer for vid, c in counters.items() if vid != 'usv1'] == [0, 0]
     for vid in ids:
