@@ -63,11 +63,15 @@ class Run:
         LOGS.mkdir(parents=True, exist_ok=True)
 
     def start(self, *args):
-        log = LOGS / f'{len(self.processes):02d}_{args[1]}.log'
+        """Start ``ros2 run *args``, logging to LOGS/NN_<executable>.log."""
+        return self.start_command(args[1], ['ros2', 'run', *args])
+
+    def start_command(self, name, command, env=None):
+        """Start ``command`` (a list) with ``env``, logging to LOGS/NN_<name>.log."""
+        log = LOGS / f'{len(self.processes):02d}_{name}.log'
         with open(log, 'w', encoding='utf-8') as stream:
-            process = subprocess.Popen(['ros2', 'run', *args], cwd=ROOT,
-                                       stdin=subprocess.DEVNULL, stdout=stream, stderr=stream,
-                                       start_new_session=True)
+            process = subprocess.Popen(command, cwd=ROOT, env=env, stdin=subprocess.DEVNULL,
+                                       stdout=stream, stderr=stream, start_new_session=True)
         process.log = log
         self.processes.append(process)
         return process
@@ -174,6 +178,18 @@ class Monitor:
             if time.monotonic() > deadline:
                 raise RuntimeError('benchmark run did not finish in time')
             self.executor.spin_once(timeout_sec=0.1)
+
+
+def finish(monitor, result, out):
+    """Write ``result`` (with the load average now) as JSON to ``out``; stop the monitor."""
+    result['machine']['load_average_end'] = os.getloadavg()
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    Path(out).write_text(json.dumps(result, indent=2) + '\n')
+    print(f'wrote {out}')
+    monitor.executor.shutdown()
+    monitor.node.destroy_node()
+    monitor.rclpy.shutdown()
+    return 0
 
 
 def wait_started(process, text, timeout=60.0):
@@ -306,14 +322,7 @@ def main():
             'rss_mb_per_process': [round(m, 1) for m in memory], 'cpu_ms_per_step': cpu,
             'reference_cpu_ms': reference, 'steal_share': steal_share(ticks)}
         print(json.dumps(result['realtime']), flush=True)
-    result['machine']['load_average_end'] = os.getloadavg()
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=2) + '\n')
-    print(f'wrote {args.out}')
-    monitor.executor.shutdown()
-    monitor.node.destroy_node()
-    monitor.rclpy.shutdown()
-    return 0
+    return finish(monitor, result, args.out)
 
 
 if __name__ == '__main__':
