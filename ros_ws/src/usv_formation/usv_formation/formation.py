@@ -11,11 +11,14 @@ Formations are read from YAML files in ``params/formations/``::
       - {id: usv1, type: left, follow: usv0, position: [220, 220], distance: 30,
          angle_deg: 150}
 
-Per vessel: ``id``, ``type`` (``leader``/``left``/``right``), ``position`` ``[x, y]`` (m),
-optional ``heading_deg`` (default 90, counter-clockwise from east) and ``speed`` (m/s,
-default 5); a follower has ``follow``, ``distance`` (m, > 0) and ``angle_deg`` (in (0, 180]);
-the leader may have a ``goal`` ``[x, y]`` (m). Every error raises :class:`FormationError`
-naming the file, the vessel and the field.
+Per vessel: ``id`` (a letter, then letters, digits and underscores, at most 64 characters:
+it names the vessel's topics ``/<id>/...``), ``type`` (``leader``/``left``/``right``),
+``position`` ``[x, y]`` (m), optional ``heading_deg`` (default 90, counter-clockwise from
+east) and ``speed`` (m/s, default 5); a follower has ``follow``, ``distance`` (m, > 0) and
+``angle_deg`` (in (0, 180]); the leader may have a ``goal`` ``[x, y]`` (m). A key given
+twice in one mapping is an error (YAML would keep the last one silently). Every error raises
+:class:`FormationError` naming the file, the vessel and the field; the values it quotes are
+shortened, so that a message stays one readable line whatever the file holds.
 
 The roster edits a runtime formation manager needs (:meth:`Formation.with_vessel`,
 :meth:`Formation.without_vessel`, :meth:`Formation.with_slot`) are pure functions that
@@ -24,7 +27,10 @@ return a new formation validated by the same checks as a file.
 
 import argparse
 from dataclasses import dataclass, replace
+import functools
 import math
+import re
+import reprlib
 
 import numpy as np
 
@@ -65,8 +71,38 @@ _LEADER_ONLY = ('goal',)
 _FOLLOWER_ONLY = ('follow', 'distance', 'angle_deg')
 
 
+# A formation file is a few kB (about 120 bytes per vessel); the limit bounds what a service
+# request can make a node read and parse (the YAML constructor takes about 1 s for 128 KiB).
+MAX_TEXT_BYTES = 1 << 17
+ID_MAX_LENGTH = 64
+_ID = re.compile(r'[A-Za-z][A-Za-z0-9_]*')
+
+
 class FormationError(ValueError):
     """An invalid formation file or roster edit; the message names file, vessel and field."""
+
+
+def _short_repr():
+    # Bounded depth and length: a value nested a thousand deep (which repr() cannot print)
+    # or a megabyte string is quoted in a few dozen characters.
+    short = reprlib.Repr()
+    short.maxlevel, short.maxstring, short.maxother = 3, 60, 60
+    short.maxlist = short.maxtuple = short.maxdict = short.maxset = 4
+    return short.repr
+
+
+_shown = _short_repr()
+
+
+def id_error(vessel_id):
+    """Why ``vessel_id`` cannot be a vessel id (it names the topics ``/<id>/...``), or None."""
+    if not isinstance(vessel_id, str) or not _ID.fullmatch(vessel_id):
+        return (f'vessel id {_shown(vessel_id)} must start with a letter and contain only '
+                'letters, digits and underscores (it becomes the topic namespace /<id>/)')
+    if len(vessel_id) > ID_MAX_LENGTH:
+        return (f'vessel id {_shown(vessel_id)} has {len(vessel_id)} characters, at most '
+                f'{ID_MAX_LENGTH} are allowed (it becomes the topic namespace /<id>/)')
+    return None
 
 
 @dataclass(frozen=True)
@@ -199,7 +235,7 @@ class Formation:
         for vessel in self.vessels:
             if vessel.id == vessel_id:
                 return vessel
-        raise FormationError(f'formation {self.name!r}: no vessel {vessel_id!r}')
+        raise FormationError(f'formation {_shown(self.name)}: no vessel {_shown(vessel_id)}')
 
     def initial_state(self):
         """Array ``(N, 4)`` of the initial ``[x, y, speed, heading]``."""
@@ -250,12 +286,12 @@ class Formation:
 
     def with_goal(self, goal):
         """Return a copy with the leader's goal ``(x, y)`` (or ``None``)."""
-        return make_formation(self.name, self.vessels, goal, f'formation {self.name!r}')
+        return make_formation(self.name, self.vessels, goal, f'formation {_shown(self.name)}')
 
     def with_vessel(self, spec):
         """Return a copy with ``spec`` (a :class:`VesselSpec`) added, validated like a file."""
         return make_formation(self.name, self.vessels + (spec,), self.goal,
-                              f'formation {self.name!r} (adding {spec.id!r})')
+                              f'formation {_shown(self.name)} (adding {_shown(spec.id)})')
 
     def without_vessel(self, vessel_id):
         """Return a copy without follower ``vessel_id``; its followers move up a level.
@@ -266,10 +302,10 @@ class Formation:
         Raises:
             FormationError: for the leader, an unknown id, or when both slots are taken.
         """
-        source = f'formation {self.name!r} (removing {vessel_id!r})'
+        source = f'formation {_shown(self.name)} (removing {_shown(vessel_id)})'
         removed = self.vessel(vessel_id)
         if removed.role == LEADER:
-            raise FormationError(f"{source}: vessel {vessel_id!r}: field 'type': "
+            raise FormationError(f"{source}: vessel {_shown(vessel_id)}: field 'type': "
                                  'the leader cannot be removed')
         taken = {v.role for v in self.vessels
                  if v.follow == removed.follow and v.id != vessel_id}
@@ -283,8 +319,8 @@ class Formation:
                     role = OTHER_ROLE[role]
                 if role in taken:
                     raise FormationError(
-                        f"{source}: vessel {vessel.id!r}: field 'follow': both slots of "
-                        f'{removed.follow!r} are taken, cannot re-attach')
+                        f"{source}: vessel {_shown(vessel.id)}: field 'follow': both slots of "
+                        f'{_shown(removed.follow)} are taken, cannot re-attach')
                 taken.add(role)
                 vessel = replace(vessel, follow=removed.follow, role=role)
             vessels.append(vessel)
@@ -300,10 +336,10 @@ class Formation:
             role: new side ``'left'``/``'right'``; ``None`` keeps it.
             follow: new followed id; ``None`` keeps it.
         """
-        source = f'formation {self.name!r} (new slot of {vessel_id!r})'
+        source = f'formation {_shown(self.name)} (new slot of {_shown(vessel_id)})'
         spec = self.vessel(vessel_id)
         if spec.role == LEADER:
-            raise FormationError(f"{source}: vessel {vessel_id!r}: field 'type': "
+            raise FormationError(f"{source}: vessel {_shown(vessel_id)}: field 'type': "
                                  'the leader has no slot')
         spec = replace(spec, distance=distance, angle=angle, role=role or spec.role,
                        follow=follow or spec.follow)
@@ -331,20 +367,72 @@ def load_formation(path):
 
     Raises:
         FormationError: on any invalid content (see the module docstring), including a file
-            that is not UTF-8 text.
-        OSError: if the file cannot be read.
+            that is not UTF-8 text, is larger than :data:`MAX_TEXT_BYTES` or whose name
+            cannot name a file (a NUL character).
+        OSError: if the file cannot be read (missing, a directory, no permission).
+    """
+    try:
+        with open(path, 'rb') as stream:
+            data = stream.read(MAX_TEXT_BYTES + 1)
+    except ValueError as error:  # open() refuses a name with a NUL before any system call
+        raise FormationError(f'{_shown(str(path))}: not a file name: {error}') from None
+    if len(data) > MAX_TEXT_BYTES:
+        raise FormationError(f'{path}: larger than {MAX_TEXT_BYTES} bytes; not a formation file')
+    try:
+        text = data.decode('utf-8')
+    except UnicodeDecodeError as error:
+        raise FormationError(f'{path}: not UTF-8 text: {error}') from None
+    return parse_formation_text(text, str(path))
+
+
+def parse_formation_text(text, source='<formation>'):
+    """Validate the YAML text of a formation file and build it (see :func:`parse_formation`).
+
+    Raises :class:`FormationError` naming ``source`` for text that is not YAML, YAML that is
+    not a formation, a key given twice, text longer than :data:`MAX_TEXT_BYTES` or nesting
+    deeper than the YAML reader can follow.
     """
     import yaml
 
-    with open(path, encoding='utf-8') as stream:
-        try:
-            mapping = yaml.safe_load(stream)
-        except UnicodeDecodeError as error:
-            # yaml reads the stream lazily, so the decoding fails inside safe_load.
-            raise FormationError(f'{path}: not UTF-8 text: {error}') from None
-        except yaml.YAMLError as error:
-            raise FormationError(f'{path}: not valid YAML: {error}') from None
-    return parse_formation(mapping, str(path))
+    if len(text) > MAX_TEXT_BYTES:
+        raise FormationError(f'{source}: larger than {MAX_TEXT_BYTES} characters; not a '
+                             'formation')
+    try:
+        mapping = yaml.load(text, Loader=_unique_key_loader())
+    except yaml.YAMLError as error:
+        raise FormationError(f'{source}: not valid YAML: {error}') from None
+    except RecursionError:
+        # The constructor (and the pure-Python composer) recurse once per nesting level.
+        raise FormationError(f'{source}: not a formation: YAML nested too deeply') from None
+    return parse_formation(mapping, source)
+
+
+@functools.lru_cache(maxsize=None)
+def _unique_key_loader():
+    """Return a yaml SafeLoader class that refuses a mapping with the same key twice.
+
+    On libyaml's parser where PyYAML has it (its wheels do): the pure-Python scanner looks
+    ahead through a whole flow collection once per nesting level, so 5000 nested brackets
+    take it 7 s (quadratic in depth), while libyaml refuses nesting deeper than 1000 at once.
+    """
+    import yaml
+
+    class UniqueKeyLoader(getattr(yaml, 'CSafeLoader', yaml.SafeLoader)):
+        def construct_mapping(self, node, deep=False):
+            seen = set()
+            for key_node, _ in node.value:
+                if not isinstance(key_node, yaml.ScalarNode) or key_node.tag == (
+                        'tag:yaml.org,2002:merge'):
+                    continue
+                key = self.construct_object(key_node)
+                if key in seen:
+                    raise yaml.constructor.ConstructorError(
+                        'while constructing a mapping', node.start_mark,
+                        f'found the key {key!r} twice', key_node.start_mark)
+                seen.add(key)
+            return super().construct_mapping(node, deep)
+
+    return UniqueKeyLoader
 
 
 def parse_formation(mapping, source='<formation>'):
@@ -361,11 +449,11 @@ def parse_formation(mapping, source='<formation>'):
         raise FormationError(f'{source}: expected a mapping with keys {list(_TOP_KEYS)}')
     unknown = [key for key in mapping if key not in _TOP_KEYS]
     if unknown:
-        raise FormationError(f'{source}: unknown top-level key(s) {unknown}; '
+        raise FormationError(f'{source}: unknown top-level key(s) {_shown(unknown)}; '
                              f'known: {list(_TOP_KEYS)}')
     name = mapping.get('name', str(source))
     if not isinstance(name, str):
-        raise FormationError(f"{source}: field 'name': expected a string, got {name!r}")
+        raise FormationError(f"{source}: field 'name': expected a string, got {_shown(name)}")
     entries = mapping.get('vessels')
     if not isinstance(entries, list) or not entries:
         raise FormationError(f"{source}: field 'vessels': expected a non-empty list")
@@ -393,28 +481,28 @@ def make_formation(name, vessels, goal=None, source='<formation>'):
     if not leaders:
         raise FormationError(f"{source}: no vessel has type 'leader' (field 'type')")
     if len(leaders) > 1:
-        raise FormationError(f"{source}: vessel {leaders[1]!r}: field 'type': second "
-                             f'leader (already {leaders[0]!r}); exactly one is allowed')
+        raise FormationError(f"{source}: vessel {_shown(leaders[1])}: field 'type': second "
+                             f'leader (already {_shown(leaders[0])}); exactly one is allowed')
     ids = set()
     for spec in vessels:
         if spec.id in ids:
-            raise FormationError(f"{source}: vessel {spec.id!r}: field 'id': duplicate id")
+            raise FormationError(f"{source}: vessel {_shown(spec.id)}: field 'id': duplicate id")
         ids.add(spec.id)
     slots = {}
     for spec in vessels:
         if spec.role == LEADER:
             continue
         if spec.follow == spec.id:
-            raise FormationError(f"{source}: vessel {spec.id!r}: field 'follow': a vessel "
+            raise FormationError(f"{source}: vessel {_shown(spec.id)}: field 'follow': a vessel "
                                  'cannot follow itself')
         if spec.follow not in ids:
-            raise FormationError(f"{source}: vessel {spec.id!r}: field 'follow': unknown "
-                                 f'vessel {spec.follow!r}')
+            raise FormationError(f"{source}: vessel {_shown(spec.id)}: field 'follow': unknown "
+                                 f'vessel {_shown(spec.follow)}')
         slot = (spec.follow, spec.role)
         if slot in slots:
-            raise FormationError(f"{source}: vessel {spec.id!r}: field 'type': the "
-                                 f'{spec.role} slot of {spec.follow!r} is already taken by '
-                                 f'{slots[slot]!r}')
+            raise FormationError(f"{source}: vessel {_shown(spec.id)}: field 'type': the "
+                                 f'{spec.role} slot of {_shown(spec.follow)} is already taken by '
+                                 f'{_shown(slots[slot])}')
         slots[slot] = spec.id
     return Formation(name, _topological(vessels, leaders[0], source), goal)
 
@@ -437,50 +525,51 @@ def _topological(vessels, leader, source):
         while by_id[chain[-1]].follow not in chain:
             chain.append(by_id[chain[-1]].follow)
         cycle = chain[chain.index(by_id[chain[-1]].follow):] + [by_id[chain[-1]].follow]
-        raise FormationError(f"{source}: vessel {start.id!r}: field 'follow': follow cycle "
-                             f'{" -> ".join(cycle)} never reaches the leader {leader!r}')
+        raise FormationError(f"{source}: vessel {_shown(start.id)}: field 'follow': follow "
+                             f'cycle {" -> ".join(cycle)} never reaches the leader '
+                             f'{_shown(leader)}')
     return tuple(ordered)
 
 
 def _check_spec(spec, source):
     if not isinstance(spec, VesselSpec):
-        raise FormationError(f'{source}: expected a VesselSpec, got {spec!r}')
+        raise FormationError(f'{source}: expected a VesselSpec, got {_shown(spec)}')
     vid = spec.id
-    if not isinstance(vid, str) or not vid:
-        raise FormationError(f"{source}: vessel {vid!r}: field 'id': expected a non-empty "
-                             'string')
+    error = id_error(vid)
+    if error:
+        raise FormationError(f"{source}: vessel {_shown(vid)}: field 'id': {error}")
     if spec.role not in ROLES:
-        raise FormationError(f"{source}: vessel {vid!r}: field 'type': expected one of "
-                             f'{list(ROLES)}, got {spec.role!r}')
+        raise FormationError(f"{source}: vessel {_shown(vid)}: field 'type': expected one of "
+                             f'{list(ROLES)}, got {_shown(spec.role)}')
     for field in ('x', 'y', 'heading', 'speed'):
         _number(getattr(spec, field), source, vid, field)
     if spec.speed < 0.0:
-        raise FormationError(f"{source}: vessel {vid!r}: field 'speed': must be >= 0, got "
-                             f'{spec.speed!r}')
+        raise FormationError(f"{source}: vessel {_shown(vid)}: field 'speed': must be >= 0, "
+                             f'got {_shown(spec.speed)}')
     if spec.role == LEADER:
         extra = [f for f in ('follow', 'distance', 'angle') if getattr(spec, f) is not None]
         if extra:
-            raise FormationError(f'{source}: vessel {vid!r}: field {extra[0]!r}: the leader '
+            raise FormationError(f'{source}: vessel {_shown(vid)}: field {extra[0]!r}: the leader '
                                  'has a goal, not a followed vessel or slot')
         return
     if spec.follow is None:
-        raise FormationError(f"{source}: vessel {vid!r}: field 'follow': a {spec.role} "
+        raise FormationError(f"{source}: vessel {_shown(vid)}: field 'follow': a {spec.role} "
                              'follower needs the id of the vessel it follows')
     if not isinstance(spec.follow, str):
-        raise FormationError(f"{source}: vessel {vid!r}: field 'follow': expected a string "
-                             f'id, got {spec.follow!r}')
+        raise FormationError(f"{source}: vessel {_shown(vid)}: field 'follow': expected a "
+                             f'string id, got {_shown(spec.follow)}')
     for field in ('distance', 'angle'):
         if getattr(spec, field) is None:
-            raise FormationError(f'{source}: vessel {vid!r}: field {field!r}: required for a '
-                                 'follower')
+            raise FormationError(f'{source}: vessel {_shown(vid)}: field {field!r}: required '
+                                 'for a follower')
     if _number(spec.distance, source, vid, 'distance') <= 0.0:
-        raise FormationError(f"{source}: vessel {vid!r}: field 'distance': must be > 0 m, "
-                             f'got {spec.distance!r}')
+        raise FormationError(f"{source}: vessel {_shown(vid)}: field 'distance': must be "
+                             f'> 0 m, got {_shown(spec.distance)}')
     angle = _number(spec.angle, source, vid, 'angle')
     # A relative tolerance keeps 180 deg valid after the deg -> rad conversion.
     if not 0.0 < angle <= math.pi * (1.0 + 1e-12):
-        raise FormationError(f"{source}: vessel {vid!r}: field 'angle': must be in "
-                             f'(0, 180] deg, got {math.degrees(angle)!r} deg')
+        raise FormationError(f"{source}: vessel {_shown(vid)}: field 'angle': must be in "
+                             f'(0, 180] deg, got {_shown(math.degrees(angle))} deg')
 
 
 def _parse_vessel(entry, position, source):
@@ -488,27 +577,28 @@ def _parse_vessel(entry, position, source):
     if isinstance(entry, dict) and isinstance(entry.get('id'), str):
         label = entry['id']
     if not isinstance(entry, dict):
-        raise FormationError(f'{source}: vessel {label}: expected a mapping, got {entry!r}')
+        raise FormationError(f'{source}: vessel {label}: expected a mapping, got '
+                             f'{_shown(entry)}')
     unknown = [key for key in entry if key not in _VESSEL_KEYS]
     if unknown:
-        raise FormationError(f'{source}: vessel {label!r}: unknown key(s) {unknown}; known: '
-                             f'{list(_VESSEL_KEYS)}')
+        raise FormationError(f'{source}: vessel {_shown(label)}: unknown key(s) '
+                             f'{_shown(unknown)}; known: {list(_VESSEL_KEYS)}')
     for key in ('id', 'type', 'position'):
         if key not in entry:
-            raise FormationError(f'{source}: vessel {label!r}: field {key!r}: missing')
+            raise FormationError(f'{source}: vessel {_shown(label)}: field {key!r}: missing')
     vid = entry['id']
-    if not isinstance(vid, str) or not vid:
-        raise FormationError(f"{source}: vessel {label}: field 'id': expected a non-empty "
-                             f'string, got {vid!r}')
+    error = id_error(vid)
+    if error:
+        raise FormationError(f"{source}: vessel {_shown(label)}: field 'id': {error}")
     role = entry['type']
     if role not in ROLES:
-        raise FormationError(f"{source}: vessel {vid!r}: field 'type': expected one of "
-                             f'{list(ROLES)}, got {role!r}')
+        raise FormationError(f"{source}: vessel {_shown(vid)}: field 'type': expected one of "
+                             f'{list(ROLES)}, got {_shown(role)}')
     wrong = _FOLLOWER_ONLY if role == LEADER else _LEADER_ONLY
     extra = [key for key in wrong if key in entry]
     if extra:
-        raise FormationError(f'{source}: vessel {vid!r}: field {extra[0]!r}: not allowed for '
-                             f'a {role}')
+        raise FormationError(f'{source}: vessel {_shown(vid)}: field {extra[0]!r}: not '
+                             f'allowed for a {role}')
     x, y = _point(entry['position'], source, vid, 'position')
     heading = math.radians(_number(entry.get('heading_deg', DEFAULT_HEADING_DEG), source, vid,
                                    'heading_deg'))
@@ -517,21 +607,21 @@ def _parse_vessel(entry, position, source):
     if role == LEADER:
         return VesselSpec(vid, role, x, y, heading, speed), goal
     if 'follow' not in entry:
-        raise FormationError(f"{source}: vessel {vid!r}: field 'follow': a {role} follower "
-                             'needs the id of the vessel it follows')
+        raise FormationError(f"{source}: vessel {_shown(vid)}: field 'follow': a {role} "
+                             'follower needs the id of the vessel it follows')
     for key in ('distance', 'angle_deg'):
         if key not in entry:
-            raise FormationError(f'{source}: vessel {vid!r}: field {key!r}: required for a '
+            raise FormationError(f'{source}: vessel {_shown(vid)}: field {key!r}: required for a '
                                  'follower')
     distance = _number(entry['distance'], source, vid, 'distance')
     angle_deg = _number(entry['angle_deg'], source, vid, 'angle_deg')
     if not 0.0 < angle_deg <= 180.0:
-        raise FormationError(f"{source}: vessel {vid!r}: field 'angle_deg': must be in "
-                             f'(0, 180], got {angle_deg!r}')
+        raise FormationError(f"{source}: vessel {_shown(vid)}: field 'angle_deg': must be in "
+                             f'(0, 180], got {_shown(angle_deg)}')
     follow = entry['follow']
     if not isinstance(follow, str):
-        raise FormationError(f"{source}: vessel {vid!r}: field 'follow': expected a string "
-                             f'id, got {follow!r}')
+        raise FormationError(f"{source}: vessel {_shown(vid)}: field 'follow': expected a "
+                             f'string id, got {_shown(follow)}')
     return VesselSpec(vid, role, x, y, heading, speed, follow, distance,
                       math.radians(angle_deg)), None
 
@@ -539,17 +629,20 @@ def _parse_vessel(entry, position, source):
 def _number(value, source, vid, field):
     # bool is an int subclass; "true" as a distance is a typo, not 1 m.
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise FormationError(f'{source}: vessel {vid!r}: field {field!r}: expected a number, '
-                             f'got {value!r}')
-    value = float(value)
-    if not math.isfinite(value):
-        raise FormationError(f'{source}: vessel {vid!r}: field {field!r}: must be finite, '
-                             f'got {value!r}')
-    return value
+        raise FormationError(f'{source}: vessel {_shown(vid)}: field {field!r}: expected a '
+                             f'number, got {_shown(value)}')
+    try:
+        number = float(value)
+    except OverflowError:  # an integer beyond the float range, e.g. 10**400
+        number = math.inf
+    if not math.isfinite(number):
+        raise FormationError(f'{source}: vessel {_shown(vid)}: field {field!r}: must be '
+                             f'finite, got {_shown(value)}')
+    return number
 
 
 def _point(value, source, vid, field):
     if not isinstance(value, (list, tuple)) or len(value) != 2:
-        raise FormationError(f'{source}: vessel {vid!r}: field {field!r}: expected [x, y], '
-                             f'got {value!r}')
+        raise FormationError(f'{source}: vessel {_shown(vid)}: field {field!r}: expected [x, y], '
+                             f'got {_shown(value)}')
     return (_number(value[0], source, vid, field), _number(value[1], source, vid, field))

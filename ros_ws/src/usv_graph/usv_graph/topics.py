@@ -2,11 +2,11 @@
 
 Per vessel: ``/<id>/state``, ``/<id>/cmd``, ``/<id>/assignment``. Graph-wide:
 ``/formation/roster``, ``/formation/status``, ``/formation/alerts``, ``/sim/goal``,
-``/sim/status``, ``/sim/sample_period``, ``/clock`` and ``/diagnostics``; services ``/formation/{join,leave,set_slot,set_formation}``
-and ``/sim/{spawn,remove,start}``.
+``/sim/status``, ``/sim/sample_period``, ``/clock`` and ``/diagnostics``; services
+``/formation/{join,leave,set_slot,set_formation}`` and ``/sim/{spawn,remove,start}``.
 """
 
-import re
+from usv_formation.formation import id_error
 
 ROSTER_TOPIC = '/formation/roster'
 FORMATION_STATUS_TOPIC = '/formation/status'
@@ -28,8 +28,6 @@ SPAWN_SERVICE = '/sim/spawn'
 REMOVE_SERVICE = '/sim/remove'
 START_SERVICE = '/sim/start'
 
-_VESSEL_ID = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
-
 
 def state_topic(vessel_id):
     """``/<id>/state``."""
@@ -47,8 +45,8 @@ def assignment_topic(vessel_id):
 
 
 def vessel_id_error(vessel_id):
-    """Why ``vessel_id`` cannot name a vessel (it becomes a topic namespace), or None."""
-    if not isinstance(vessel_id, str) or not _VESSEL_ID.match(vessel_id):
-        return (f'vessel id {vessel_id!r} must start with a letter and contain only letters, '
-                'digits and underscores (it becomes the topic namespace /<id>/)')
-    return None
+    """Why ``vessel_id`` cannot name a vessel (it becomes a topic namespace), or None.
+
+    The formation core's rule, so that every id a formation file accepts names valid topics.
+    """
+    return id_error(vessel_id)
