@@ -45,10 +45,16 @@ points = st.lists(coordinates, min_size=2, max_size=2)
 
 
 @st.composite
-def formation_mappings(draw, max_vessels=8):
-    """Draw a valid formation mapping: a leader and followers in a tree, entries shuffled."""
-    count = draw(st.integers(min_value=1, max_value=max_vessels))
-    ids = draw(st.lists(valid_ids, min_size=count, max_size=count, unique=True))
+def formation_mappings(draw, max_vessels=8, ids=None):
+    """Draw a valid formation mapping: a leader and followers in a tree, entries shuffled.
+
+    ``ids``: the vessels' ids (in any order), else drawn.
+    """
+    if ids is None:
+        count = draw(st.integers(min_value=1, max_value=max_vessels))
+        ids = draw(st.lists(valid_ids, min_size=count, max_size=count, unique=True))
+    else:
+        ids = draw(st.permutations(list(ids)))
     entries = []
     free = []  # (followed id, side) slots still open
     for index, vid in enumerate(ids):

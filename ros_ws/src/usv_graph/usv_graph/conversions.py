@@ -1,5 +1,7 @@
 """Messages to and from the formation core's arrays, roles and sample times."""
 
+import math
+
 from builtin_interfaces.msg import Time
 import numpy as np
 from usv_formation.formation import LEADER
@@ -7,6 +9,7 @@ from usv_formation.formation import LEFT_ROLE
 from usv_formation.formation import RIGHT_ROLE
 from usv_formation_msgs.msg import FormationAssignment
 from usv_formation_msgs.msg import VesselState
+from usv_graph.topics import vessel_id_error
 
 ROLE_CODES = {LEADER: FormationAssignment.ROLE_LEADER,
               LEFT_ROLE: FormationAssignment.ROLE_LEFT,
@@ -32,3 +35,24 @@ def state_message(vessel_id, step, state, sample_time):
 def state_array(msg):
     """Return ``[x, y, speed, heading]`` of a VesselState."""
     return np.array([msg.x, msg.y, msg.speed, msg.heading], dtype=float)
+
+
+def assignment_error(msg):
+    """Why a FormationAssignment cannot be flown (role code, followed id, slot), or None.
+
+    The manager sends valid ones; a node that takes one from the graph checks it all the same,
+    since a bad role code or followed id would otherwise raise inside its callbacks.
+    """
+    role = ROLE_NAMES.get(msg.role)
+    if role is None:
+        return f'unknown role code {msg.role}'
+    if role == LEADER:
+        return None
+    error = vessel_id_error(msg.follow)
+    if error:
+        return f'followed {error}'
+    if not (math.isfinite(msg.distance) and msg.distance > 0.0):
+        return f'distance must be a finite number > 0 m, got {msg.distance!r}'
+    if not (math.isfinite(msg.angle) and 0.0 < msg.angle <= math.pi):
+        return f'angle must be in (0, pi] rad, got {msg.angle!r}'
+    return None

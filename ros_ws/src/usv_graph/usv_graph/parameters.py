@@ -3,7 +3,8 @@
 As in ros2/demos: every parameter is declared with a ParameterDescriptor (description,
 read-only flag, range); a set is validated in the on-set callback (a refused set keeps the
 old value and answers with the reason) and its side effects run in the post-set callback,
-once the new values are in place.
+once the new values are in place. Every refusal through the parameter services names the
+parameter, including those rclpy gives itself (a wrong type, an undeclared name).
 """
 
 import math
@@ -14,6 +15,7 @@ from rcl_interfaces.msg import IntegerRange
 from rcl_interfaces.msg import ParameterDescriptor
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import ParameterException
+from rclpy.parameter import Parameter
 
 
 class ParameterError(ValueError):
@@ -49,6 +51,19 @@ class ValidatedParameters:
         self.values = {}
         node.add_on_set_parameters_callback(self._validate)
         node.add_post_set_parameters_callback(self._apply)
+        # The parameter services (ros2 param set, rqt) call the node's set_parameters_atomically
+        # once per request. rclpy answers a wrong type without naming the parameter, and for an
+        # undeclared name raises an exception listing the names after the first undeclared one
+        # (its check consumes the generator it then lists), while an empty name passes as
+        # declared; the service turns that exception into a refusal that names nothing.
+        self._rclpy_set_atomically = node.set_parameters_atomically
+        node.set_parameters_atomically = self._set_atomically
+        # A ParameterValue type code rclpy does not know (11..255) makes its services raise
+        # ValueError inside the executor, which ends the node: refuse those before rclpy.
+        for srv in node.services:
+            if srv.srv_name in (f'{node.get_name()}/set_parameters',
+                                f'{node.get_name()}/set_parameters_atomically'):
+                srv.callback = _refusing_unknown_types(srv.callback)
 
     def declare(self, name, default, description, check=None, **kwargs):
         """Declare ``name`` and return its value; ParameterError if it is invalid."""
@@ -69,6 +84,19 @@ class ValidatedParameters:
             if reason:
                 raise ParameterError(f'invalid parameter {name!r} ({self.values[name]!r}): '
                                      f'{reason}')
+
+    def _set_atomically(self, parameters):
+        unknown = [p.name for p in parameters if not self.node.has_parameter(p.name)]
+        if unknown:
+            known = ', '.join(sorted(self.node.list_parameters([], 0).names))
+            return SetParametersResult(
+                successful=False,
+                reason=f'unknown parameter(s) {unknown} refused: known parameters: {known}')
+        result = self._rclpy_set_atomically(parameters)
+        names = [p.name for p in parameters]
+        if not result.successful and not any(name in result.reason for name in names):
+            result.reason = f'{", ".join(names)} refused: {result.reason}'
+        return result
 
     def _validate(self, parameters):
         # Declaration sets parameters too; those are checked by check_all() instead.
@@ -93,6 +121,29 @@ class ValidatedParameters:
         self.values.update(changed)
         if self.on_change is not None:
             self.on_change(set(changed))
+
+
+_TYPE_CODES = frozenset(t.value for t in Parameter.Type)
+
+
+def _refusing_unknown_types(callback):
+    """Wrap a set_parameters(_atomically) service callback: unknown type codes are refused."""
+    def guarded(request, response):
+        bad = [p.name for p in request.parameters if p.value.type not in _TYPE_CODES]
+        if not bad:
+            return callback(request, response)
+        refusal = SetParametersResult(
+            successful=False, reason=f'parameter(s) {bad} refused: unknown ParameterValue type '
+            f'code (known: {sorted(_TYPE_CODES)})')
+        if not hasattr(response, 'results'):  # atomically: all or nothing
+            response.result = refusal
+            return response
+        good = [p for p in request.parameters if p.value.type in _TYPE_CODES]
+        answered = iter(callback(type(request)(parameters=good), type(response)()).results)
+        response.results = [next(answered) if p.value.type in _TYPE_CODES else refusal
+                            for p in request.parameters]
+        return response
+    return guarded
 
 
 def refuse_unknown_overrides(nodes):

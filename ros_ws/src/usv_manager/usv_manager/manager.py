@@ -40,7 +40,7 @@ from usv_formation.formation import LEADER
 from usv_formation.formation import LEFT_ROLE
 from usv_formation.formation import load_formation
 from usv_formation.formation import make_formation
-from usv_formation.formation import parse_formation
+from usv_formation.formation import parse_formation_text
 from usv_formation.formation import RIGHT_ROLE
 from usv_formation.formation import VesselSpec
 from usv_formation_msgs.msg import FollowerStatus
@@ -84,7 +84,6 @@ from usv_graph.topics import SPAWN_SERVICE
 from usv_graph.topics import state_topic
 from usv_graph.topics import vessel_id_error
 from usv_manager.simulator_client import SimulatorClient
-import yaml
 
 _JOIN_ROLES = {JoinFormation.Request.ROLE_LEFT: LEFT_ROLE,
                JoinFormation.Request.ROLE_RIGHT: RIGHT_ROLE}
@@ -165,7 +164,8 @@ class ManagerNode(Node):
         self.simulator_reports = False
         self.create_subscription(SimStatus, SIM_STATUS_TOPIC, self._on_sim_status,
                                  LATCHED_QOS)
-        self.simulator = SimulatorClient(lambda: self.params['simulator_timeout'])
+        self.simulator = SimulatorClient(lambda: self.params['simulator_timeout'],
+                                         self.context)
         self.create_service(JoinFormation, JOIN_SERVICE, self._on_join)
         self.create_service(LeaveFormation, LEAVE_SERVICE, self._on_leave)
         self.create_service(SetSlot, SET_SLOT_SERVICE, self._on_set_slot)
@@ -490,11 +490,7 @@ class ManagerNode(Node):
     def _on_set_formation(self, request, response):
         try:
             if request.formation_yaml:
-                try:
-                    mapping = yaml.safe_load(request.formation_yaml)
-                except yaml.YAMLError as error:
-                    raise FormationError(f'formation_yaml: not valid YAML: {error}') from None
-                formation = parse_formation(mapping, 'formation_yaml')
+                formation = parse_formation_text(request.formation_yaml, 'formation_yaml')
             elif request.path:
                 formation = load_formation(resolve_path(request.path))
             else:

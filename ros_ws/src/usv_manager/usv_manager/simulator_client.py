@@ -21,12 +21,13 @@ class SimulatorClient:
     cannot run coroutine callbacks), and the manager's own callbacks on one thread.
     """
 
-    def __init__(self, timeout):
+    def __init__(self, timeout, context=None):
         self.timeout = timeout  # callable: the manager's current parameter value
-        self.node = rclpy.create_node('formation_manager_simulator_client')
+        self._context = context  # the manager's; None: rclpy's default context
+        self.node = rclpy.create_node('formation_manager_simulator_client', context=context)
         self.spawn = self.node.create_client(SpawnVessel, SPAWN_SERVICE)
         self.remove = self.node.create_client(RemoveVessel, REMOVE_SERVICE)
-        self._executor = SingleThreadedExecutor()
+        self._executor = SingleThreadedExecutor(context=context)
         self._executor.add_node(self.node)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, name='simulator_client', daemon=True)
@@ -34,7 +35,7 @@ class SimulatorClient:
 
     def _spin(self):
         try:
-            while rclpy.ok() and not self._stop.is_set():
+            while rclpy.ok(context=self._context) and not self._stop.is_set():
                 self._executor.spin_once(timeout_sec=0.1)
         except ExternalShutdownException:
             pass

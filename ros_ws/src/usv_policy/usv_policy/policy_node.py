@@ -58,6 +58,7 @@ from usv_formation_msgs.msg import FormationAssignment
 from usv_formation_msgs.msg import FormationRoster
 from usv_formation_msgs.msg import VesselCommand
 from usv_formation_msgs.srv import JoinFormation
+from usv_graph.conversions import assignment_error
 from usv_graph.conversions import ROLE_NAMES
 from usv_graph.conversions import state_array
 from usv_graph.node_runner import declare_executor
@@ -291,7 +292,7 @@ class PolicyNode(Node):
             return
         if self.vessel_id:
             for assignment in msg.assignments:
-                if assignment.id == self.vessel_id:
+                if assignment.id == self.vessel_id and not assignment_error(assignment):
                     self._stop_waiting()
                     self._take(assignment, 'from the roster')
                     return
@@ -356,6 +357,11 @@ class PolicyNode(Node):
     def _on_assignment(self, msg):
         if msg.id != self.vessel_id or msg == self.assignment:
             return
+        error = assignment_error(msg)
+        if error:
+            self.get_logger().error(f'{self.vessel_id}: assignment refused ({error}); keeping '
+                                    'the last one', throttle_duration_sec=1.0)
+            return
         self.get_logger().info(f'{self.vessel_id}: new assignment: {self._describe(msg)}')
         self._set_assignment(msg)
 
@@ -396,6 +402,8 @@ class PolicyNode(Node):
 
     # --- samples -> commands ------------------------------------------------------------------
     def _on_own_state(self, msg):
+        if msg.id != self.vessel_id:
+            return
         if msg.step == self.answered and self._last_command is not None:
             # The simulator republishes a step's states while it still waits for commands of
             # that step (or is held). Ours may be the one it lacks: a command published before the

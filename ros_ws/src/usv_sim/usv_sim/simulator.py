@@ -42,7 +42,6 @@ from usv_formation.formation import LEADER
 from usv_formation.formation import load_formation
 from usv_formation.formation import SIDE_OF_ROLE
 from usv_formation.geometry import slot_position
-from usv_formation_msgs.msg import FormationAssignment
 from usv_formation_msgs.msg import FormationRoster
 from usv_formation_msgs.msg import SimStatus
 from usv_formation_msgs.msg import VesselCommand
@@ -135,7 +134,7 @@ class SimulatorNode(Node):
                 read_only=True)
         declare('goal', Parameter.Type.DOUBLE_ARRAY, "Leader's goal [x, y] in m ('map' ENU), "
                 "floats (goal:=[450.0,450.0]); unset: the formation file's goal. Can be "
-                'changed while running.', check=point_or_empty)
+                'changed while running.', check=self._goal_check)
         declare('mode', 'lockstep', "'lockstep' (deterministic, as fast as the graph "
                 "answers) or 'realtime' (one sample per 1/rate_factor wall seconds).",
                 check=one_of(*MODES), read_only=True)
@@ -220,6 +219,14 @@ class SimulatorNode(Node):
         goal = self.params.values['goal']
         return tuple(goal) if goal is not None and len(goal) else self.formation_goal
 
+    def _goal_check(self, value, _values=None):
+        # [] falls back on the formation file's goal, which a file may not have; at start-up
+        # (no formation read yet) the missing goal is refused below with its own message.
+        reason = point_or_empty(value)
+        if not reason and not len(value or ()) and getattr(self, 'formation_goal', ()) is None:
+            return 'the formation file has no goal to fall back on: give [x, y]'
+        return reason
+
     def _on_parameters_changed(self, names):
         if 'goal' in names:
             self._publish_goal()
@@ -302,9 +309,12 @@ class SimulatorNode(Node):
             return '', np.array([request.x, request.y, request.speed,
                                  wrap_angle(request.heading)])
         assignment = self.roster.get(request.id)
-        if assignment is None or assignment.role == FormationAssignment.ROLE_LEADER:
+        # The roster is a message: its role code and slot are checked before use.
+        if assignment is None or ROLE_NAMES.get(assignment.role) not in SIDE_OF_ROLE:
             return (f'no pose given and {request.id!r} has no follower slot in '
                     f'{ROSTER_TOPIC} to place it at'), None
+        if not (math.isfinite(assignment.distance) and math.isfinite(assignment.angle)):
+            return f'the roster slot of {request.id!r} is not finite', None
         followed = self.vessels.get(assignment.follow)
         if followed is None or not followed.active:
             return f'the vessel it follows, {assignment.follow!r}, is not simulated', None
