@@ -5,6 +5,9 @@ import math
 from hypothesis import strategies as st
 
 ROLES = ('leader', 'left', 'right')
+# A leader goal no run reaches within the examples of a benchmark (5-9 m per step): the
+# simulator's run must not end, or every later spawn and command would only be refused.
+FAR_GOAL = [1e6, 1e6]
 VESSEL_KEYS = ('id', 'type', 'position', 'heading_deg', 'speed', 'follow', 'distance',
                'angle_deg', 'goal')
 

@@ -7,6 +7,7 @@ command a policy node sends is finite.
 import math
 
 from fuzz_strategies import any_ids
+from fuzz_strategies import FAR_GOAL
 from fuzz_strategies import wild_floats
 from hypothesis import given
 from hypothesis import strategies as st
@@ -23,7 +24,7 @@ roles = st.one_of(st.sampled_from([0, 1, 2]), st.integers(0, 255))
 def simulator(make_node):
     from usv_sim.simulator import SimulatorNode
 
-    return make_node(SimulatorNode, formation=CASE1, goal=[450.0, 450.0],
+    return make_node(SimulatorNode, formation=CASE1, goal=FAR_GOAL,
                      max_steps=10_000_000, lost_after=100_000)
 
 

@@ -6,6 +6,7 @@ parameter (the node keeps the old value); the service never raises, and the node
 
 import math
 
+from fuzz_strategies import FAR_GOAL
 from fuzz_strategies import wild_floats
 from hypothesis import given
 from hypothesis import strategies as st
@@ -69,7 +70,7 @@ def nodes(make_node):
     from usv_policy.follower_node import FollowerNode
     from usv_sim.simulator import SimulatorNode
 
-    sim = make_node(SimulatorNode, formation=CASE1, goal=[450.0, 450.0])
+    sim = make_node(SimulatorNode, formation=CASE1, goal=FAR_GOAL, max_steps=10_000_000)
     manager = make_node(ManagerNode, formation=CASE1)
     follower = make_node(FollowerNode, namespace='/usv1', vessel_id='usv1',
                          controller='classical')

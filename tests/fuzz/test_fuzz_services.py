@@ -7,6 +7,7 @@ manager's roster passes the core's validation and the simulator's vessels have f
 import math
 
 from fuzz_strategies import any_ids
+from fuzz_strategies import FAR_GOAL
 from fuzz_strategies import formation_mappings
 from fuzz_strategies import wild_floats
 from fuzz_strategies import yaml_values
@@ -125,7 +126,7 @@ def test_manager_requests_keep_the_roster_valid(manager, files, data):
 def simulator(make_node):
     from usv_sim.simulator import SimulatorNode
 
-    sim = make_node(SimulatorNode, formation=CASE2, goal=[450.0, 450.0], max_steps=10_000_000)
+    sim = make_node(SimulatorNode, formation=CASE2, goal=FAR_GOAL, max_steps=10_000_000)
     return sim, {vid: (v.role, v.state.copy()) for vid, v in sim.vessels.items()}
 
 
@@ -161,6 +162,7 @@ def test_simulator_spawn_and_remove_keep_every_state_finite(simulator, data):
 
     sim, initial = simulator
     reset_simulator(sim, initial)
+    assert not sim.done  # a finished run would refuse every spawn
     ids = st.one_of(st.sampled_from(sorted(initial) + ['usv7', 'usv8']), any_ids)
     sim._on_roster(FormationRoster(assignments=data.draw(
         st.lists(assignments(ids), max_size=4))))
