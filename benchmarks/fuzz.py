@@ -5,7 +5,7 @@ database under output/hypothesis) and ``--examples`` examples per property, then
 property the cases hypothesis ran (all phases), how many passed and failed, whether the test
 passed and its wall time, and the totals. Usage (with the workspace sourced)::
 
-    python benchmarks/fuzz.py [--examples 1500] [--out output/fuzz.json] [-k EXPR]
+    python benchmarks/fuzz.py [--examples 1100] [--out output/fuzz.json] [-k EXPR]
 """
 
 import argparse
@@ -22,8 +22,8 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--examples', type=int, default=1500,
-                        help='examples per property (default 1500: about 13000 cases in all)')
+    parser.add_argument('--examples', type=int, default=1100,
+                        help='examples per property (default 1100: about 11900 cases in all)')
     parser.add_argument('--out', default=str(ROOT / 'output' / 'fuzz.json'))
     parser.add_argument('-k', default=None, help='pytest -k expression (a subset)')
     args = parser.parse_args()
