@@ -50,7 +50,7 @@ from usv_formation.formation import load_formation
 from usv_formation.formation import make_formation
 from usv_formation.formation import MAX_SLOT_DISTANCE
 from usv_formation.formation import natural_key
-from usv_formation.formation import parse_formation
+from usv_formation.formation import parse_formation_text
 from usv_formation.formation import RIGHT_ROLE
 from usv_formation.formation import VesselSpec
 from usv_formation_msgs.msg import FollowerStatus
@@ -96,7 +96,6 @@ from usv_manager import membership
 from usv_manager import state_file
 from usv_manager.simulator_client import SimulatorClient
 from usv_manager.simulator_run import SimulatorRun
-import yaml
 
 _JOIN_ROLES = {JoinFormation.Request.ROLE_LEFT: LEFT_ROLE,
                JoinFormation.Request.ROLE_RIGHT: RIGHT_ROLE}
@@ -187,7 +186,8 @@ class ManagerNode(Node):
         # delivery may run several samples behind another's without any vessel being lost.
         self.create_subscription(SimStatus, SIM_STATUS_TOPIC, self._on_sim_status,
                                  LATCHED_QOS)
-        self.simulator = SimulatorClient(lambda: self.params['simulator_timeout'])
+        self.simulator = SimulatorClient(lambda: self.params['simulator_timeout'],
+                                         self.context)
         self.create_service(JoinFormation, JOIN_SERVICE, self._on_join)
         self.create_service(LeaveFormation, LEAVE_SERVICE, self._on_leave)
         self.create_service(SetSlot, SET_SLOT_SERVICE, self._on_set_slot)
@@ -622,11 +622,7 @@ class ManagerNode(Node):
     def _on_set_formation(self, request, response):
         try:
             if request.formation_yaml:
-                try:
-                    mapping = yaml.safe_load(request.formation_yaml)
-                except yaml.YAMLError as error:
-                    raise FormationError(f'formation_yaml: not valid YAML: {error}') from None
-                formation = parse_formation(mapping, 'formation_yaml')
+                formation = parse_formation_text(request.formation_yaml, 'formation_yaml')
             elif request.path:
                 formation = load_formation(resolve_path(request.path))
             else:
