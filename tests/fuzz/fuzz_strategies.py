@@ -3,11 +3,16 @@
 import math
 
 from hypothesis import strategies as st
+from usv_formation.formation import MAX_COORDINATE
+from usv_formation.formation import MAX_SLOT_DISTANCE
 
 ROLES = ('leader', 'left', 'right')
 # A leader goal no run reaches within the examples of a benchmark (5-9 m per step): the
 # simulator's run must not end, or every later spawn and command would only be refused.
 FAR_GOAL = [1e6, 1e6]
+# Publisher GIDs as the simulator's command reader hands them over (rmw_gid_t data): the
+# vessel's own node, and another writer the simulator must refuse once it has bound the first.
+OWN_WRITER, FOREIGN_WRITER = bytes(range(16)), bytes(range(16, 32))
 VESSEL_KEYS = ('id', 'type', 'position', 'heading_deg', 'speed', 'follow', 'distance',
                'angle_deg', 'goal')
 
@@ -43,7 +48,8 @@ def deep(depth, leaf=0.0):
     return value
 
 
-coordinates = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)
+coordinates = st.floats(min_value=-MAX_COORDINATE, max_value=MAX_COORDINATE, allow_nan=False)
+far_coordinates = st.floats(min_value=MAX_COORDINATE, exclude_min=True, allow_infinity=False)
 points = st.lists(coordinates, min_size=2, max_size=2)
 
 
@@ -73,7 +79,7 @@ def formation_mappings(draw, max_vessels=8, ids=None):
         else:
             followed, side = free.pop(draw(st.integers(0, len(free) - 1)))
             entry.update(type=side, follow=followed,
-                         distance=draw(st.floats(1e-3, 1e4)),
+                         distance=draw(st.floats(1e-3, MAX_SLOT_DISTANCE)),
                          angle_deg=draw(st.floats(1e-3, 180.0)))
         free.extend([(vid, 'left'), (vid, 'right')])
         entries.append(entry)
@@ -206,12 +212,18 @@ def bad_values(key):
                            st.integers(min_value=10 ** 309, max_value=10 ** 4000))
     bad_numbers = st.one_of(not_numbers, non_finite)
     if key in ('position', 'goal'):
-        return st.one_of(not_numbers, st.lists(coordinates, max_size=5).filter(
-            lambda v: len(v) != 2), st.tuples(bad_numbers, coordinates).map(list))
+        wrong_points = [not_numbers,
+                        st.lists(coordinates, max_size=5).filter(lambda v: len(v) != 2),
+                        st.tuples(bad_numbers, coordinates).map(list)]
+        if key == 'position':  # a goal may lie anywhere; a vessel starts near the origin
+            wrong_points.append(st.tuples(coordinates, far_coordinates).map(list))
+        return st.one_of(*wrong_points)
     if key == 'speed':
         return st.one_of(bad_numbers, st.floats(max_value=-1e-9, allow_infinity=False))
     if key == 'distance':
-        return st.one_of(bad_numbers, st.floats(max_value=0.0, allow_infinity=False))
+        return st.one_of(bad_numbers, st.floats(max_value=0.0, allow_infinity=False),
+                         st.floats(min_value=MAX_SLOT_DISTANCE, exclude_min=True,
+                                   allow_infinity=False))
     if key == 'angle_deg':
         return st.one_of(bad_numbers, st.floats(max_value=0.0, allow_infinity=False),
                          st.floats(min_value=180.0, exclude_min=True, allow_infinity=False))
@@ -221,3 +233,10 @@ def bad_values(key):
     if key == 'type':
         return st.one_of(yaml_values.filter(lambda v: v not in ROLES), st.just('Leader'))
     return bad_numbers
+
+
+def send_command(sim, vessel_id, msg, writer=OWN_WRITER):
+    """Hand ``msg`` to the simulator's command handler as its reader does: serialized, GID."""
+    from rclpy.serialization import serialize_message
+
+    sim._on_command(sim.vessels[vessel_id], writer, serialize_message(msg))

@@ -8,6 +8,9 @@ import math
 
 from fuzz_strategies import any_ids
 from fuzz_strategies import FAR_GOAL
+from fuzz_strategies import FOREIGN_WRITER
+from fuzz_strategies import OWN_WRITER
+from fuzz_strategies import send_command
 from fuzz_strategies import wild_floats
 from hypothesis import given
 from hypothesis import strategies as st
@@ -47,7 +50,15 @@ def test_the_simulator_integrates_only_finite_commands_of_the_step(simulator, da
         counters = sim.vessels[vid].counters
         nonfinite = counters.rejected_nonfinite
         msg = data.draw(commands(vid, step))
-        sim._on_command(vid, msg)
+        # The vessel's own writer, or another one the simulator must refuse once it has bound
+        # the vessel's commands to the first writer whose command it took.
+        writer = data.draw(st.sampled_from([OWN_WRITER, FOREIGN_WRITER]))
+        vessel = sim.vessels[vid]
+        pending = vessel.pending
+        foreign = vessel.writer not in (None, writer)
+        send_command(sim, vid, msg, writer)
+        if foreign:
+            assert vessel.pending == pending or sim.step != step
         finite = math.isfinite(msg.acceleration) and math.isfinite(msg.turn_rate)
         if msg.id == vid and msg.step == step and sim.step == step and not finite:
             assert counters.rejected_nonfinite in (nonfinite, nonfinite + 1)

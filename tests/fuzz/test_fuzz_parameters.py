@@ -7,6 +7,7 @@ parameter (the node keeps the old value); the service never raises, and the node
 import math
 
 from fuzz_strategies import FAR_GOAL
+from fuzz_strategies import send_command
 from fuzz_strategies import wild_floats
 from hypothesis import given
 from hypothesis import strategies as st
@@ -82,7 +83,7 @@ def nodes(make_node):
         # step advances.
         step = sim.step
         for vid in list(sim.vessels):
-            sim._on_command(vid, command(vid, step))
+            send_command(sim, vid, command(vid, step))
         assert sim.step == step + 1 or (sim.done and sim.reason)
         assert sim.status().step == sim.step
 

@@ -9,6 +9,7 @@ import math
 from fuzz_strategies import any_ids
 from fuzz_strategies import FAR_GOAL
 from fuzz_strategies import formation_mappings
+from fuzz_strategies import send_command
 from fuzz_strategies import wild_floats
 from fuzz_strategies import yaml_values
 from hypothesis import given
@@ -136,8 +137,8 @@ def reset_simulator(sim, initial):
         vessel = sim.vessels[vid]
         if vid not in initial or not vessel.active:
             sim.destroy_publisher(vessel.publisher)
-            if vessel.subscription is not None:
-                sim.destroy_subscription(vessel.subscription)
+            if vessel.reader is not None:
+                vessel.reader.destroy()
             del sim.vessels[vid]
     for vid, (role, state) in initial.items():
         if vid not in sim.vessels:
@@ -187,7 +188,7 @@ def test_simulator_spawn_and_remove_keep_every_state_finite(simulator, data):
     # Every vessel answers: the step advances and every state stays finite.
     step = sim.step
     for vessel in sim._active():
-        sim._on_command(vessel.id, VesselCommand(id=vessel.id, step=step))
+        send_command(sim, vessel.id, VesselCommand(id=vessel.id, step=step))
     assert sim.step == step + 1 or not sim._active() or sim.done
     for vessel in sim._active():
         assert all(math.isfinite(v) for v in vessel.state), (vessel.id, vessel.state)

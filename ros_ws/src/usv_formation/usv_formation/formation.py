@@ -642,8 +642,8 @@ def _check_spec(spec, source):
         _number(getattr(spec, field), source, vid, field)
     for field in ('x', 'y'):
         if abs(getattr(spec, field)) > MAX_COORDINATE:
-            raise FormationError(f'{source}: vessel {vid!r}: field {field!r}: must be within '
-                                 f'{MAX_COORDINATE:g} m of the origin, got '
+            raise FormationError(f'{source}: vessel {_shown(vid)}: field {field!r}: must be '
+                                 f'within {MAX_COORDINATE:g} m of the origin, got '
                                  f'{getattr(spec, field)!r}')
     if spec.speed < 0.0:
         raise FormationError(f"{source}: vessel {_shown(vid)}: field 'speed': must be >= 0, "
@@ -703,8 +703,8 @@ def _parse_vessel(entry, position, source):
                              f'allowed for a {role}')
     x, y = _point(entry['position'], source, vid, 'position')
     if max(abs(x), abs(y)) > MAX_COORDINATE:
-        raise FormationError(f"{source}: vessel {vid!r}: field 'position': must be within "
-                             f'{MAX_COORDINATE:g} m of the origin, got {[x, y]!r}')
+        raise FormationError(f"{source}: vessel {_shown(vid)}: field 'position': must be "
+                             f'within {MAX_COORDINATE:g} m of the origin, got {[x, y]!r}')
     heading = math.radians(_number(entry.get('heading_deg', DEFAULT_HEADING_DEG), source, vid,
                                    'heading_deg'))
     speed = _number(entry.get('speed', DEFAULT_SPEED), source, vid, 'speed')
