@@ -16,6 +16,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
   <exec_depend>usv_formation</exec_depend>
   <exec_depend>usv_formation_msgs</exec_depend>
 

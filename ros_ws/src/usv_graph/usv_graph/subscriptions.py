@@ -1,12 +1,15 @@
-"""Vessel state readers shared by the nodes of one process."""
+"""Readers shared by the nodes of one process: vessel states and the simulator's sample period."""
 
+from std_msgs.msg import Float64
 from usv_formation_msgs.msg import VesselState
+from usv_graph.qos import LATCHED_QOS
 from usv_graph.qos import STATE_QOS
+from usv_graph.topics import SAMPLE_PERIOD_TOPIC
 from usv_graph.topics import state_topic
 
 
-class StateSubscriptions:
-    """Vessel state subscriptions of one process, one DDS reader per topic however many want it.
+class SharedSubscriptions:
+    """Subscriptions of one process, one DDS reader per topic however many nodes want it.
 
     Taking a message costs rclpy 0.075-0.23 ms of CPU (by the hour of our shared machine),
     once per reader; in a fleet host the leader's state alone is wanted by its own node and by
@@ -19,21 +22,35 @@ class StateSubscriptions:
         self._node = node
         self._readers = {}
 
-    def subscribe(self, vessel_id, callback):
+    def state(self, vessel_id, callback):
         """Call ``callback(msg)`` with every state of ``vessel_id``; return the unsubscriber."""
-        topic = state_topic(vessel_id)
+        return self._subscribe(VesselState, state_topic(vessel_id), STATE_QOS, callback)
+
+    def sample_period(self, callback):
+        """Call ``callback(seconds)`` with every ``/sim/sample_period``; return the unsubscriber.
+
+        Latched: a node that subscribes after the shared reader got the value gets it at once.
+        """
+        return self._subscribe(Float64, SAMPLE_PERIOD_TOPIC, LATCHED_QOS,
+                               lambda msg: callback(msg.data), replay=True)
+
+    def _subscribe(self, msg_type, topic, qos, callback, replay=False):
         if topic not in self._readers:
             callbacks = []
+            last = []
 
             def dispatch(msg):
+                if replay:
+                    last[:] = [msg]
                 # A copy: a callback may unsubscribe itself or another one.
                 for each in tuple(callbacks):
                     each(msg)
-            subscription = self._node.create_subscription(VesselState, topic, dispatch,
-                                                          STATE_QOS)
-            self._readers[topic] = (subscription, callbacks)
-        subscription, callbacks = self._readers[topic]
+            subscription = self._node.create_subscription(msg_type, topic, dispatch, qos)
+            self._readers[topic] = (subscription, callbacks, last)
+        subscription, callbacks, last = self._readers[topic]
         callbacks.append(callback)
+        for msg in last:
+            callback(msg)
 
         def unsubscribe():
             callbacks.remove(callback)

@@ -25,7 +25,7 @@ from usv_graph.parameters import ParameterError
 from usv_graph.parameters import positive
 from usv_graph.parameters import ValidatedParameters
 from usv_graph.paths import resolve_path
-from usv_graph.subscriptions import StateSubscriptions
+from usv_graph.subscriptions import SharedSubscriptions
 from usv_graph.topics import vessel_id_error
 from usv_policy.follower_node import FollowerNode
 from usv_policy.leader_node import LeaderNode
@@ -82,12 +82,13 @@ class FleetNode(Node):
         """One policy node per vessel, in its namespace, sharing the fleet's readers.
 
         Every message costs each of its readers its Python conversion, so the hosted nodes
-        share one reader per state topic (:class:`usv_graph.subscriptions.StateSubscriptions`)
-        and the fleet node's single /clock reader: each node's clock is moved from its own time
+        share one reader per state topic and the /sim/sample_period reader
+        (:class:`usv_graph.subscriptions.SharedSubscriptions`) and the fleet node's single
+        /clock reader: each node's clock is moved from its own time
         source to the fleet's (rclpy has no public call for that; its use_sim_time stays
         true and its clock follows /clock as before).
         """
-        states = StateSubscriptions(self)
+        shared = SharedSubscriptions(self)
         nodes = []
         for vid, is_leader, follow in self.vessels:
             overrides = self.forwarded + [Parameter('vessel_id', value=vid)]
@@ -95,7 +96,7 @@ class FleetNode(Node):
                 overrides.append(Parameter('follow', value=follow))
             node_class = LeaderNode if is_leader else FollowerNode
             node = node_class(namespace=f'/{vid}', parameter_overrides=overrides,
-                              state_subscriptions=states)
+                              shared_subscriptions=shared)
             node._time_source.detach_node()
             self._time_source.attach_clock(node.get_clock())
             nodes.append(node)

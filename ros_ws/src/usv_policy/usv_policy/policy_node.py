@@ -23,8 +23,8 @@ step), which it forwards in its own command: each node still hears only itself a
 vessel it follows, and no rank waits for the one ahead. While the leader's goal stays the
 same the plan is exact whatever its age, so this changes no command; for the first
 ``rank`` steps after a new goal the ranks behind see the old goal's plan. Until the first
-plan comes (the followed vessel's node may start later), the node waits without falling
-back, as a vessel that has not joined yet.
+plan comes (the followed vessel's node may start later), a node that has sent no command
+yet waits without falling back, as a vessel that has not joined yet.
 
 Followed vessel's plan (layout ``'relative_plan_slot_followed_plan'``): such a follower's
 model also predicts its own turn commands for the next ``mdp.PLAN_HORIZON`` steps, which it
@@ -35,13 +35,22 @@ command carries none: behind the leader, and at the first step, as the offline e
 does (``rollout.followed_own_plan``).
 
 Degraded inputs: when the followed state of step ``k`` (or the plan) has not come
-``pair_timeout`` wall seconds after the own state (before the node's first command, while no
-state of the followed vessel has come at all, ``first_state_timeout`` more: the subscription to
-it may match later than the own one), the newest one is used if it is at most
-``stale_after`` samples old (a plan may lack at most that many entries, its last one held);
-otherwise, or when a state is not finite, the node sends the safe command (turn rate 0,
-acceleration towards the formation speed, ``safe_fallback`` set) and logs once until the
-inputs recover.
+``pair_timeout`` wall seconds after the own state (in realtime at most
+``WAIT_SHARE_OF_SAMPLE`` of the latched ``/sim/sample_period``, so that the answer still
+comes within the sample; the next sample does not restart a running wait; before the node's
+first command, while no state of the followed vessel has come at all, ``first_state_timeout``
+more: the subscription to it may match later than the own one), the newest one is used if it
+is at most ``stale_after`` samples old (a plan may lack at most that many entries, its last
+one held); otherwise, or when a state is not finite, the node sends the safe command (turn
+rate 0, acceleration towards the formation speed, ``safe_fallback`` set) and logs once until
+the inputs recover.
+
+Role switches: a new role in the assignment loads (once per process, warmed up) the role's
+actor; a leader drops the followed subscriptions and sends the leader plan, a follower
+subscribes to its followed vessel. A leader assignment without a goal (NaN: the manager has
+none yet) keeps the last finite goal. A new run: an own state of a step before the last
+answered one, or of that step with another state (not a republish), means a restarted
+simulator; the node forgets the old run's samples and answers the new run from there.
 """
 
 import math
@@ -74,11 +83,12 @@ from usv_graph.paths import resolve_path
 from usv_graph.paths import ROOT_ENV
 from usv_graph.qos import COMMAND_PUBLISHER_QOS
 from usv_graph.qos import LATCHED_QOS
-from usv_graph.subscriptions import StateSubscriptions
+from usv_graph.subscriptions import SharedSubscriptions
 from usv_graph.topics import assignment_topic
 from usv_graph.topics import command_topic
 from usv_graph.topics import JOIN_SERVICE
 from usv_graph.topics import ROSTER_TOPIC
+from usv_graph.topics import SAMPLE_PERIOD_TOPIC
 from usv_graph.topics import vessel_id_error
 
 CONTROLLERS = ('ddpg', 'classical')
@@ -86,6 +96,14 @@ _SIDES = {'any': JoinFormation.Request.ROLE_ANY, 'left': JoinFormation.Request.R
           'right': JoinFormation.Request.ROLE_RIGHT}
 # Actors are shared by every node of a process (fleet host): one load per file.
 _ACTORS = {}
+# In realtime the wait for the followed vessel's data of a step ends after at most this share
+# of the sample period: the other half is left to the actor (about 1 ms) and to the command's
+# way to the simulator (p99 11 ms, max 17 ms measured at 1 Hz on two busy cores), so that the
+# command of a follower whose followed vessel went silent still arrives within the sample at
+# rate factors up to 20 (25 ms of a 50 ms sample each).
+WAIT_SHARE_OF_SAMPLE = 0.5
+# Calls after which TorchScript runs a module's optimised graph (_warm_up).
+_WARM_UP_CALLS = 3
 
 
 class VesselController:
@@ -123,8 +141,9 @@ class VesselController:
 
         key = (self.models_dir, model_role(role), self.follower_layout)
         if key not in _ACTORS:
-            _ACTORS[key] = load_actor(self.models_dir, key[1], self.follower_layout,
-                                      self.limits)
+            actor = load_actor(self.models_dir, key[1], self.follower_layout, self.limits)
+            _warm_up(actor)
+            _ACTORS[key] = actor
         return _ACTORS[key]
 
     def command(self, role, own, followed=None, followed_previous=None, goal=None, slot=None,
@@ -171,6 +190,20 @@ class VesselController:
         return float(np.clip(accel, -limits.follower_accel_max, limits.follower_accel_max)), 0.0
 
 
+def _warm_up(actor):
+    """Run ``actor`` (and its plan) a few times on zeros, before the first sample needs it.
+
+    TorchScript profiles a module's first call and optimises it at the second: 54 and 27 ms
+    for a follower, against 1-3 ms from the third on (measured on two busy cores). Taken at
+    the first samples of a run, they would miss a realtime sample at rate factors of 20.
+    """
+    observation = np.zeros(actor.layout.size)
+    for _ in range(_WARM_UP_CALLS):
+        actor(observation)
+        if actor.layout.followed_plan_horizon:
+            actor.plan(observation)
+
+
 def _side_check(value, _values=None):
     return None if value in _SIDES else f'must be one of {sorted(_SIDES)}'
 
@@ -180,12 +213,12 @@ class PolicyNode(Node):
 
     join_as_leader = False
 
-    def __init__(self, node_name, state_subscriptions=None, **kwargs):
+    def __init__(self, node_name, shared_subscriptions=None, **kwargs):
         kwargs.setdefault('parameter_overrides', []).append(
             Parameter('use_sim_time', value=True))
         super().__init__(node_name, **kwargs)
         # A fleet host passes the readers it shares among its nodes.
-        self._states = state_subscriptions or StateSubscriptions(self)
+        self._shared = shared_subscriptions or SharedSubscriptions(self)
         params = ValidatedParameters(self, self._on_parameters_changed)
         declare = params.declare
         declare('vessel_id', '', 'Vessel id (e.g. usv1); empty: the last part of the node '
@@ -209,7 +242,8 @@ class PolicyNode(Node):
         declare('stale_after', 1, 'Use a followed state at most this many samples older than '
                 'the own state; older: safe command.', integer_range=(0, 1000))
         declare('pair_timeout', 0.25, 'Wall seconds to wait for the followed state of a step '
-                'after the own state before falling back.', check=positive,
+                'after the own state before falling back; in realtime at most half the '
+                f'sample period ({SAMPLE_PERIOD_TOPIC}).', check=positive,
                 float_range=(0.001, 60.0))
         declare('first_state_timeout', 10.0, 'Before the first command: wall seconds more to '
                 "wait for the followed vessel's first state before falling back.",
@@ -234,6 +268,8 @@ class PolicyNode(Node):
 
         self.finished = Future()
         self.assignment = None
+        self.goal = None
+        self.sample_period = 0.0
         self.answered = -1
         self.own = {}
         self.followed = {}
@@ -254,8 +290,9 @@ class PolicyNode(Node):
         self._first_wait_started = None
         self._retry_timer = None
         self._waited = 0
-        self._pair_timer = steady_timer(self, values['pair_timeout'], self._on_pair_timeout)
-        self._pair_timer.cancel()
+        self._pair_timer = None
+        self._restart_pair_timer()
+        self._shared.sample_period(self._on_sample_period)
         self._join_client = self.create_client(JoinFormation, JOIN_SERVICE)
         self._roster_sub = self.create_subscription(
             FormationRoster, ROSTER_TOPIC, self._on_roster, LATCHED_QOS)
@@ -270,9 +307,34 @@ class PolicyNode(Node):
 
     def _on_parameters_changed(self, names):
         if 'pair_timeout' in names:
+            self._restart_pair_timer()
+
+    def _on_sample_period(self, seconds):
+        if seconds != self.sample_period and math.isfinite(seconds) and seconds >= 0.0:
+            self.sample_period = seconds
+            self._restart_pair_timer()
+            self.get_logger().info(
+                f'sample period {seconds:g} s: waits at most {self.pair_wait():g} s for the '
+                "followed vessel's data of a step")
+
+    def pair_wait(self):
+        """Wall seconds to wait for the followed vessel's data of a step.
+
+        ``pair_timeout``, and in realtime (a sample period > 0) at most
+        ``WAIT_SHARE_OF_SAMPLE`` of the period, so that the node answers within the sample.
+        """
+        timeout = self.params.values['pair_timeout']
+        if self.sample_period > 0.0:
+            return min(timeout, WAIT_SHARE_OF_SAMPLE * self.sample_period)
+        return timeout
+
+    def _restart_pair_timer(self):
+        # A running wait keeps going, with the new length counted from now.
+        waiting = self._waiting_for is not None
+        if self._pair_timer is not None:
             self.destroy_timer(self._pair_timer)
-            self._pair_timer = steady_timer(
-                self, self.params.values['pair_timeout'], self._on_pair_timeout)
+        self._pair_timer = steady_timer(self, self.pair_wait(), self._on_pair_timeout)
+        if not waiting:
             self._pair_timer.cancel()
 
     # --- joining ----------------------------------------------------------------------------
@@ -337,7 +399,7 @@ class PolicyNode(Node):
         vid = self.vessel_id
         self._cmd_pub = self.create_publisher(VesselCommand, command_topic(vid),
                                               COMMAND_PUBLISHER_QOS)
-        self._states.subscribe(vid, self._on_own_state)
+        self._shared.state(vid, self._on_own_state)
         self._assignment_sub = self.create_subscription(
             FormationAssignment, assignment_topic(vid), self._on_assignment,
             LATCHED_QOS)
@@ -361,6 +423,8 @@ class PolicyNode(Node):
 
     def _set_assignment(self, msg):
         role = ROLE_NAMES.get(msg.role)
+        if role == LEADER:
+            self._take_goal(msg)
         try:
             self.controller.prepare(role)
             self._controller_error = None
@@ -381,7 +445,7 @@ class PolicyNode(Node):
             self._plan_seen = False
             self.follow_id = follow
             if follow:
-                self._unsubscribe_followed = self._states.subscribe(
+                self._unsubscribe_followed = self._shared.state(
                     follow, self._on_followed_state)
                 if self.controller.plan_horizon:
                     # Transient local, as its commands are published: a plan sent before
@@ -394,22 +458,54 @@ class PolicyNode(Node):
         if pending:
             self._answer(max(pending))
 
+    def _take_goal(self, msg):
+        """Keep the leader's goal: the assignment's, or the last finite one if it has none."""
+        goal = (msg.goal.x, msg.goal.y)
+        if all(map(math.isfinite, goal)):
+            self.goal = goal
+        elif self.goal is not None:
+            self.get_logger().warning(
+                f'{self.vessel_id}: the assignment has no goal (the manager has none yet); '
+                f'keeps the last goal ({self.goal[0]:.1f}, {self.goal[1]:.1f})')
+        else:
+            self.get_logger().info(f'{self.vessel_id}: no goal yet; waits for an assignment '
+                                   'that brings one')
+
     # --- samples -> commands ------------------------------------------------------------------
     def _on_own_state(self, msg):
-        if msg.step == self.answered and self._last_command is not None:
-            # The simulator republishes a step's states while it still waits for commands of
-            # that step (or is held). Ours may be the one it lacks: a command published before the
-            # simulator's reader matched is lost, that reader being VOLATILE. So answer again.
-            self._cmd_pub.publish(self._last_command)
-            return
-        if msg.step < self.answered:
-            return
-        self.own[msg.step] = (state_array(msg), msg.header.stamp)
+        state = state_array(msg)
+        if msg.step <= self.answered:
+            if msg.step == self.answered and np.array_equal(
+                    state, self.own[msg.step][0], equal_nan=True):
+                # The simulator republishes a step's states while it still waits for commands
+                # of that step (or is held). Ours may be the one it lacks: a command published
+                # before the simulator's reader matched is lost, that reader being VOLATILE.
+                # So answer again.
+                self._cmd_pub.publish(self._last_command)
+                return
+            self._new_run(msg.step)
+        self.own[msg.step] = (state, msg.header.stamp)
         self._answer(msg.step)
+
+    def _new_run(self, step):
+        """Start a new run: an own state before the last answered step, not a republish."""
+        self.get_logger().warning(
+            f'{self.vessel_id}: state of step {step} after the command of step '
+            f'{self.answered}: a new run (simulator restarted); answering it from here')
+        self.answered = -1
+        self._last_command = None
+        self.own.clear()
+        self._waiting_for = None
+        self._pair_timer.cancel()
+        # The followed vessel's data of later steps is the old run's; its own stream drops
+        # the rest when the new run's first message comes (_forget_after).
+        for store in (self.followed, self.plans, self.own_plans):
+            _forget_after(store, step)
 
     def _on_followed_state(self, msg):
         if msg.id != self.follow_id:
             return
+        _forget_after(self.followed, msg.step)
         self.followed[msg.step] = state_array(msg)
         if msg.step in self.own and msg.step > self.answered:
             self._answer(msg.step)
@@ -417,6 +513,8 @@ class PolicyNode(Node):
     def _on_followed_command(self, msg):
         if msg.id != self.follow_id:
             return
+        _forget_after(self.plans, msg.step)
+        _forget_after(self.own_plans, msg.step)
         self.plans[msg.step] = (msg.leader_plan_step, np.array(msg.leader_plan, dtype=float))
         self.own_plans[msg.step] = np.array(msg.own_plan, dtype=float)
         self._plan_seen = True
@@ -426,10 +524,11 @@ class PolicyNode(Node):
             self._answer(max(pending))
 
     def _wait_for(self, step):
-        # Republished states must not restart the wait, or it would never end.
-        if self._waiting_for != step:
-            self._waiting_for = step
+        # Neither a republished state nor the next sample restarts a running wait: in realtime
+        # a new sample comes every period, and a wait restarted by each would never end.
+        if self._waiting_for is None:
             self._pair_timer.reset()
+        self._waiting_for = step
 
     def _leader_plan(self, step, timed_out):
         """``(received, window, reason)`` for step ``step``; all ``None``: wait for it.
@@ -437,7 +536,7 @@ class PolicyNode(Node):
         ``received`` is the ``(origin step, plan)`` this node forwards and ``window`` its
         ``plan_horizon`` entries for ``step`` (``rollout.followed_plan``).
         """
-        if timed_out and not self._plan_seen:
+        if timed_out and not self._plan_seen and not self.commands_sent:
             self.get_logger().info(
                 f'{self.vessel_id} step {step}: waiting for the first leader plan from '
                 f'{self.follow_id} ({command_topic(self.follow_id)})', once=True)
@@ -473,6 +572,7 @@ class PolicyNode(Node):
         if self._awaiting_first_followed_state():
             return  # the timer fires again after pair_timeout
         self._pair_timer.cancel()
+        self._waiting_for = None
         pending = [step for step in self.own if step > self.answered]
         if pending:
             self._answer(max(pending), timed_out=True)
@@ -499,8 +599,8 @@ class PolicyNode(Node):
             reason = self._controller_error
         elif role == LEADER:
             goal = self.params.values['goal']
-            goal = tuple(goal) if goal else (assignment.goal.x, assignment.goal.y)
-            if not all(map(math.isfinite, goal)):
+            goal = tuple(goal) if goal else self.goal
+            if goal is None:
                 # No goal yet: answer when the assignment brings one (lockstep waits).
                 return
         else:
@@ -578,6 +678,12 @@ class PolicyNode(Node):
         for store in (self.own, self.followed, self.plans, self.own_plans):
             for old in [s for s in store if s < step - 1]:
                 del store[old]
+
+
+def _forget_after(store, step):
+    """Drop the entries of steps after ``step``: a message of ``step`` begins a new run."""
+    for later in [s for s in store if s > step]:
+        del store[later]
 
 
 def run_policy_node(node_class, args=None):

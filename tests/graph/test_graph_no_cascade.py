@@ -1,0 +1,208 @@
+"""A vessel that dies, a role that changes, a simulator that restarts: nobody else stops.
+
+Realtime case3: after a SIGKILL of a mid-chain follower and then of the leader, every other
+vessel still sends a command in every sample, at rate factors where the sample (0.2 s,
+0.05 s) is shorter than ``pair_timeout``.
+In lockstep: a ``/formation/set_formation`` that makes a follower the leader switches both
+vessels' actors, and the ranks behind the new leader fly its plan; a leader assignment
+without a goal keeps the last one; a simulator killed and started again is answered from its
+new step 0.
+"""
+
+import math
+import signal
+
+from graph_harness import call
+from graph_harness import have_models
+from graph_harness import ros_args
+import pytest
+from usv_formation import mdp
+
+pytestmark = [pytest.mark.ros,
+              pytest.mark.skipif(not have_models(), reason='models/*.pt not trained yet')]
+
+FAR_GOAL = (250.0, 100000.0)
+SIM = {'max_steps': 100000, 'lost_after': 3}
+# Samples watched after a vessel was declared lost: the manager's re-attachment of its
+# followers and their first samples behind their new vessel fall inside them.
+AFTER_LOSS = 15
+
+
+def publish_sample_period(watcher, seconds):
+    """Publish ``/sim/sample_period`` from the test if the simulator does not publish it.
+
+    A simulator that publishes it needs no help (its publisher is in the graph once the
+    watcher has its states); the same value from two publishers would change nothing.
+    """
+    from std_msgs.msg import Float64
+    from usv_graph.qos import LATCHED_QOS
+    from usv_graph.topics import SAMPLE_PERIOD_TOPIC
+
+    if watcher.node.count_publishers(SAMPLE_PERIOD_TOPIC):
+        return
+    # Latched: the policy nodes that start later get it.
+    watcher.node.create_publisher(Float64, SAMPLE_PERIOD_TOPIC, LATCHED_QOS).publish(
+        Float64(data=seconds))
+
+
+def start_policy(graph, name, executable, params):
+    """Start one policy process; ``graph.alive()`` then covers it."""
+    graph.policies[name] = graph.processes.start(
+        ['ros2', 'run', 'usv_policy', executable]
+        + ros_args({**graph.policy_params, **params}))
+    return graph.policies[name]
+
+
+def kill(graph, name):
+    """SIGKILL a policy process and wait for it to be gone."""
+    victim = graph.policies.pop(name)
+    victim._signal_group(signal.SIGKILL)
+    victim.wait()
+
+
+def watch_loss(watcher, graph, vid, followers):
+    """After a kill: wait until vid is lost, then AFTER_LOSS samples more; check the others.
+
+    Every other active vessel answered every sample since the kill (its simulator counters
+    gained commands, no missing one); vid's followers sent safe commands; vid alone was lost.
+    """
+    before_step, before = watcher.step, watcher.counters()
+    watcher.spin_until(lambda: not watcher.counters()[vid].active, graph)
+    end = watcher.step + AFTER_LOSS
+    watcher.spin_until(lambda: watcher.step >= end, graph)
+    after = watcher.counters()
+    alive = [v for v, c in before.items() if c.active and v != vid]
+    lost = sorted(v for v in before if not after[v].active)
+    summary = {v: (after[v].commands - before[v].commands, after[v].missing - before[v].missing,
+                   after[v].safe_fallback - before[v].safe_fallback) for v in alive}
+    print(f'{vid} killed at step {before_step}: lost {lost}; (commands, missing, safe) since: '
+          f'{summary} over {watcher.step - before_step} samples')
+    assert lost == sorted({vid} | {v for v, c in before.items() if not c.active}), (
+        lost, f'\n{graph.describe()}')
+    for other in alive:
+        assert after[other].missing == before[other].missing, (
+            other, summary, f'\n{graph.describe()}')
+        assert (after[other].commands - before[other].commands
+                == watcher.step - before_step), (other, summary)
+    for follower in followers:
+        assert after[follower].safe_fallback > before[follower].safe_fallback, (
+            follower, summary)
+
+
+# DDPG at 5 samples/s: the followers wait for the dead vessel's plan (its state still comes
+# until it is lost); classical at 20: they wait for its state, which stops when it is lost,
+# and the lighter controller keeps two busy cores within a 50 ms sample.
+@pytest.mark.parametrize('rate,controller', [(5.0, 'ddpg'), (20.0, 'classical')])
+def test_in_realtime_a_killed_vessel_leaves_every_other_vessel_commanding(launch, watch, rate,
+                                                                          controller):
+    graph = launch('case3', FAR_GOAL, controller=controller, mode='realtime',
+                   sim_params={**SIM, 'rate_factor': rate})
+    watcher = watch(graph.formation.ids)
+    publish_sample_period(watcher, 1.0 / rate)
+    # The two victims in processes of their own, the others in one fleet host.
+    start_policy(graph, 'usv0', 'leader', {'vessel_id': 'usv0'})
+    start_policy(graph, 'usv3', 'follower', {'vessel_id': 'usv3'})
+    start_policy(graph, 'fleet', 'fleet', {'vessel_ids': '[usv1,usv2,usv4,usv5]'})
+    watcher.spin_until(lambda: watcher.step >= 10, graph)
+    for process in graph.policies.values():
+        process.wait_for_line(r'sample period .* waits at most')
+
+    kill(graph, 'usv3')
+    watch_loss(watcher, graph, 'usv3', ['usv4', 'usv5'])
+    kill(graph, 'usv0')
+    watch_loss(watcher, graph, 'usv0', ['usv1', 'usv2'])
+    assert graph.alive(), graph.describe()
+
+
+def swapped_case3():
+    """case3 with usv1 as the leader and usv0 in its left slot (YAML for set_formation)."""
+    import yaml
+
+    from graph_harness import FORMATIONS
+
+    mapping = yaml.safe_load((FORMATIONS / 'case3.yaml').read_text())
+    mapping['name'] = 'case3_usv1_leads'
+    slot = {'distance': 30.0, 'angle_deg': 150.0}
+    links = {'usv1': ('leader', None), 'usv0': ('left', 'usv1'), 'usv2': ('right', 'usv1'),
+             'usv3': ('right', 'usv0')}
+    for vessel in mapping['vessels']:
+        if vessel['id'] in links:
+            vessel['type'], follow = links[vessel['id']]
+            vessel.pop('follow', None)
+            vessel.pop('distance', None)
+            vessel.pop('angle_deg', None)
+            if follow:
+                vessel.update(follow=follow, **slot)
+    return yaml.safe_dump(mapping)
+
+
+def test_in_lockstep_roles_switch_and_a_restarted_simulator_is_answered(
+        launch, watch, ros_harness, processes):
+    from usv_formation_msgs.msg import FormationAssignment
+    from usv_formation_msgs.srv import SetFormation
+    from usv_graph.qos import LATCHED_QOS
+
+    graph = launch('case3', FAR_GOAL, controller='ddpg', sim_params=SIM)
+    ids = graph.formation.ids
+    watcher = watch(ids)
+    for vid in ids:
+        watcher.watch_commands(vid)
+    fleet = graph.start_fleet('events')
+    watcher.spin_until(lambda: watcher.step >= 10, graph)
+
+    # usv1 leads, usv0 follows it: both switch actor; usv2 and usv3 re-subscribe.
+    response = call(ros_harness, watcher.node, SetFormation, '/formation/set_formation',
+                    SetFormation.Request(formation_yaml=swapped_case3()))
+    assert response.accepted, response.reason
+    switched = watcher.step
+    commands = watcher.commands
+
+    def leads(vid, k):
+        return k in commands[vid] and commands[vid][k].leader_plan_step == k
+    watcher.spin_until(lambda: any(leads('usv1', k) for k in commands['usv1'] if k > switched),
+                       graph)
+    first = min(k for k in commands['usv1'] if k > switched and leads('usv1', k))
+    end = first + 15
+    watcher.spin_until(lambda: all(end in commands[v] for v in ids), graph)
+    counters = watcher.counters()
+    for vid in ids:
+        assert counters[vid].missing == 0, (counters[vid], graph.describe())
+        # At most the sample of the switch and the next one on the safe command.
+        assert counters[vid].safe_fallback <= 2, (counters[vid], fleet.describe())
+    # The new leader sends its own plan and no own prediction; the old one flies the left
+    # follower's actor (which predicts its turns) and relays the new leader's plan, one
+    # rank behind it; usv3, two ranks behind, relays the same plan one step later.
+    ranks = {'usv0': 1, 'usv2': 1, 'usv3': 2, 'usv4': 3, 'usv5': 3}
+    for k in range(first + 3, end):
+        assert leads('usv1', k) and not commands['usv1'][k].own_plan, k
+        assert not leads('usv0', k) and len(commands['usv0'][k].own_plan) == mdp.PLAN_HORIZON
+        for vid, rank in ranks.items():
+            command = commands[vid][k]
+            assert command.leader_plan_step == k - rank, (vid, k, command.leader_plan_step)
+            assert list(command.leader_plan) == list(commands['usv1'][k - rank].leader_plan)
+            assert not command.safe_fallback, (vid, k)
+
+    # A leader assignment without a goal (a manager that has none yet) keeps the last one.
+    nan_goal = watcher.node.create_publisher(FormationAssignment, '/usv1/assignment',
+                                             LATCHED_QOS)
+    assignment = FormationAssignment(id='usv1', role=FormationAssignment.ROLE_LEADER)
+    assignment.goal.x = assignment.goal.y = math.nan
+    nan_goal.publish(assignment)
+    fleet.wait_for_line(r'usv1: the assignment has no goal .* keeps the last goal '
+                        r'\(250\.0, 100000\.0\)')
+    end = watcher.step + 10
+    watcher.spin_until(lambda: all(end in commands[v] for v in ids), graph)
+    assert all(leads('usv1', k) for k in range(end - 5, end))
+
+    # A new simulator: the policy nodes answer its states from step 0 on.
+    graph.sim._signal_group(signal.SIGKILL)
+    graph.sim.wait()
+    watcher.sim_status = None
+    graph.sim = processes.start(graph.sim.args)
+    graph.sim.wait_for_line(r'simulator: mode=')
+    watcher.spin_until(lambda: watcher.sim_status is not None and watcher.step >= 20, graph)
+    for vid, counter in watcher.counters().items():
+        assert (counter.active, counter.commands, counter.missing) == (True, watcher.step, 0), (
+            counter, graph.describe())
+    fleet.wait_for_line(r'usv0: state of step 0 after the command of step \d+: a new run')
+    assert graph.alive(), graph.describe()
