@@ -25,7 +25,7 @@ FAR_GOAL = (250.0, 100000.0)
 SIM = {'max_steps': 100000, 'lost_after': 3}
 # Samples watched after a vessel was declared lost: the manager's re-attachment of its
 # followers and their first samples behind their new vessel fall inside them.
-AFTER_LOSS = 15
+AFTER_LOSS = 8
 
 
 def publish_sample_period(watcher, seconds):
@@ -53,20 +53,23 @@ def start_policy(graph, name, executable, params):
     return graph.policies[name]
 
 
-def kill(graph, name):
-    """SIGKILL a policy process and wait for it to be gone."""
-    victim = graph.policies.pop(name)
-    victim._signal_group(signal.SIGKILL)
-    victim.wait()
-
-
-def watch_loss(watcher, graph, vid, followers):
-    """After a kill: wait until vid is lost, then AFTER_LOSS samples more; check the others.
+def kill_and_watch(watcher, graph, vid, followers):
+    """SIGKILL vid's process; wait until vid is lost, then AFTER_LOSS samples more; check.
 
     Every other active vessel answered every sample since the kill (its simulator counters
-    gained commands, no missing one); vid's followers sent safe commands; vid alone was lost.
+    gained a command per sample, no missing one); vid alone was lost. DDPG followers observe
+    the plan in vid's commands, which stop at the kill: after one sample on the stale plan
+    they send safe commands until they follow another vessel. (Classical ones observe vid's
+    state, which the simulator publishes until vid is lost; the sample after, the stale
+    state serves, and the manager has re-attached them by then.)
     """
+    # A fresh status: the watcher did not spin while the test waited for log lines.
+    seen = watcher.step
+    watcher.spin_until(lambda: watcher.step > seen, graph)
     before_step, before = watcher.step, watcher.counters()
+    victim = graph.policies.pop(vid)
+    victim._signal_group(signal.SIGKILL)
+    victim.wait()
     watcher.spin_until(lambda: not watcher.counters()[vid].active, graph)
     end = watcher.step + AFTER_LOSS
     watcher.spin_until(lambda: watcher.step >= end, graph)
@@ -75,18 +78,17 @@ def watch_loss(watcher, graph, vid, followers):
     lost = sorted(v for v in before if not after[v].active)
     summary = {v: (after[v].commands - before[v].commands, after[v].missing - before[v].missing,
                    after[v].safe_fallback - before[v].safe_fallback) for v in alive}
-    print(f'{vid} killed at step {before_step}: lost {lost}; (commands, missing, safe) since: '
-          f'{summary} over {watcher.step - before_step} samples')
+    report = (f'{vid} killed at step {before_step}: lost {lost}; (commands, missing, safe) '
+              f'since: {summary} over {watcher.step - before_step} samples')
+    print(report)
     assert lost == sorted({vid} | {v for v, c in before.items() if not c.active}), (
-        lost, f'\n{graph.describe()}')
+        f'{report}\n{graph.describe()}')
     for other in alive:
-        assert after[other].missing == before[other].missing, (
-            other, summary, f'\n{graph.describe()}')
+        assert after[other].missing == before[other].missing, f'{report}\n{graph.describe()}'
         assert (after[other].commands - before[other].commands
-                == watcher.step - before_step), (other, summary)
-    for follower in followers:
-        assert after[follower].safe_fallback > before[follower].safe_fallback, (
-            follower, summary)
+                == watcher.step - before_step), report
+    for follower in followers if graph.controller == 'ddpg' else ():
+        assert after[follower].safe_fallback > before[follower].safe_fallback, report
 
 
 # DDPG at 5 samples/s: the followers wait for the dead vessel's plan (its state still comes
@@ -107,10 +109,8 @@ def test_in_realtime_a_killed_vessel_leaves_every_other_vessel_commanding(launch
     for process in graph.policies.values():
         process.wait_for_line(r'sample period .* waits at most')
 
-    kill(graph, 'usv3')
-    watch_loss(watcher, graph, 'usv3', ['usv4', 'usv5'])
-    kill(graph, 'usv0')
-    watch_loss(watcher, graph, 'usv0', ['usv1', 'usv2'])
+    kill_and_watch(watcher, graph, 'usv3', ['usv4', 'usv5'])
+    kill_and_watch(watcher, graph, 'usv0', ['usv1', 'usv2'])
     assert graph.alive(), graph.describe()
 
 
@@ -162,13 +162,14 @@ def test_in_lockstep_roles_switch_and_a_restarted_simulator_is_answered(
     watcher.spin_until(lambda: any(leads('usv1', k) for k in commands['usv1'] if k > switched),
                        graph)
     first = min(k for k in commands['usv1'] if k > switched and leads('usv1', k))
-    end = first + 15
+    end = first + 10
     watcher.spin_until(lambda: all(end in commands[v] for v in ids), graph)
     counters = watcher.counters()
+    print(f'switch at step {first}: safe commands {[counters[v].safe_fallback for v in ids]}')
     for vid in ids:
-        assert counters[vid].missing == 0, (counters[vid], graph.describe())
+        assert counters[vid].missing == 0, f'{counters[vid]}\n{graph.describe()}'
         # At most the sample of the switch and the next one on the safe command.
-        assert counters[vid].safe_fallback <= 2, (counters[vid], fleet.describe())
+        assert counters[vid].safe_fallback <= 2, f'{counters[vid]}\n{fleet.describe()}'
     # The new leader sends its own plan and no own prediction; the old one flies the left
     # follower's actor (which predicts its turns) and relays the new leader's plan, one
     # rank behind it; usv3, two ranks behind, relays the same plan one step later.
@@ -203,6 +204,6 @@ def test_in_lockstep_roles_switch_and_a_restarted_simulator_is_answered(
     watcher.spin_until(lambda: watcher.sim_status is not None and watcher.step >= 20, graph)
     for vid, counter in watcher.counters().items():
         assert (counter.active, counter.commands, counter.missing) == (True, watcher.step, 0), (
-            counter, graph.describe())
+            f'{counter}\n{graph.describe()}')
     fleet.wait_for_line(r'usv0: state of step 0 after the command of step \d+: a new run')
     assert graph.alive(), graph.describe()

@@ -15,7 +15,9 @@ class SharedSubscriptions:
     once per reader; in a fleet host the leader's state alone is wanted by its own node and by
     each of its followers. A policy node subscribes through the instance it is given: its
     own (per-vessel process) or the fleet's, shared by every hosted node. The readers belong
-    to the instance's node.
+    to the instance's node. A callback added to a reader that has a message already gets the
+    newest one at once: a hosted node that starts to follow a vessel in the middle of a sample
+    has that vessel's state of the sample, as a reader of its own would only at the next.
     """
 
     def __init__(self, node):
@@ -27,21 +29,17 @@ class SharedSubscriptions:
         return self._subscribe(VesselState, state_topic(vessel_id), STATE_QOS, callback)
 
     def sample_period(self, callback):
-        """Call ``callback(seconds)`` with every ``/sim/sample_period``; return the unsubscriber.
-
-        Latched: a node that subscribes after the shared reader got the value gets it at once.
-        """
+        """Call ``callback(seconds)`` with each ``/sim/sample_period``; return the unsubscriber."""
         return self._subscribe(Float64, SAMPLE_PERIOD_TOPIC, LATCHED_QOS,
-                               lambda msg: callback(msg.data), replay=True)
+                               lambda msg: callback(msg.data))
 
-    def _subscribe(self, msg_type, topic, qos, callback, replay=False):
+    def _subscribe(self, msg_type, topic, qos, callback):
         if topic not in self._readers:
             callbacks = []
             last = []
 
             def dispatch(msg):
-                if replay:
-                    last[:] = [msg]
+                last[:] = [msg]
                 # A copy: a callback may unsubscribe itself or another one.
                 for each in tuple(callbacks):
                     each(msg)

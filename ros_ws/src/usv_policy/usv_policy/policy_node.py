@@ -97,11 +97,12 @@ _SIDES = {'any': JoinFormation.Request.ROLE_ANY, 'left': JoinFormation.Request.R
 # Actors are shared by every node of a process (fleet host): one load per file.
 _ACTORS = {}
 # In realtime the wait for the followed vessel's data of a step ends after at most this share
-# of the sample period: the other half is left to the actor (about 1 ms) and to the command's
-# way to the simulator (p99 11 ms, max 17 ms measured at 1 Hz on two busy cores), so that the
-# command of a follower whose followed vessel went silent still arrives within the sample at
-# rate factors up to 20 (25 ms of a 50 ms sample each).
-WAIT_SHARE_OF_SAMPLE = 0.5
+# of the sample period. That data comes in the simulator's burst of the sample (a plan: with
+# the previous sample's command), within milliseconds when it comes at all; the other three
+# quarters are left to the actor (1-3 ms), the command's way to the simulator (p99 11 ms, max
+# 17 ms at 1 Hz) and a loaded host, on which the wait's timer has fired 20-45 ms late: at a
+# rate factor of 20 the wait is 12.5 ms of a 50 ms sample.
+WAIT_SHARE_OF_SAMPLE = 0.25
 # Calls after which TorchScript runs a module's optimised graph (_warm_up).
 _WARM_UP_CALLS = 3
 
@@ -242,8 +243,8 @@ class PolicyNode(Node):
         declare('stale_after', 1, 'Use a followed state at most this many samples older than '
                 'the own state; older: safe command.', integer_range=(0, 1000))
         declare('pair_timeout', 0.25, 'Wall seconds to wait for the followed state of a step '
-                'after the own state before falling back; in realtime at most half the '
-                f'sample period ({SAMPLE_PERIOD_TOPIC}).', check=positive,
+                'after the own state before falling back; in realtime at most a quarter of '
+                f'the sample period ({SAMPLE_PERIOD_TOPIC}).', check=positive,
                 float_range=(0.001, 60.0))
         declare('first_state_timeout', 10.0, 'Before the first command: wall seconds more to '
                 "wait for the followed vessel's first state before falling back.",
@@ -287,6 +288,7 @@ class PolicyNode(Node):
         self._assignment_sub = None
         self._join_requested = False
         self._waiting_for = None
+        self._wait_started = None
         self._first_wait_started = None
         self._retry_timer = None
         self._waited = 0
@@ -431,6 +433,8 @@ class PolicyNode(Node):
         except (OSError, ValueError) as error:
             self._controller_error = f'no usable actor for role {role}: {error}'
             self.get_logger().error(self._controller_error)
+        # Before the subscriptions: a shared reader hands over its newest state at once.
+        self.assignment = msg
         follow = msg.follow if role != LEADER else None
         if follow != self.follow_id:
             if self._unsubscribe_followed is not None:
@@ -444,16 +448,15 @@ class PolicyNode(Node):
             self.own_plans = {}
             self._plan_seen = False
             self.follow_id = follow
+            if follow and self.controller.plan_horizon:
+                # Transient local, as its commands are published: a plan sent before this
+                # reader matched still comes.
+                self._plan_sub = self.create_subscription(
+                    VesselCommand, command_topic(follow), self._on_followed_command,
+                    COMMAND_PUBLISHER_QOS)
             if follow:
                 self._unsubscribe_followed = self._shared.state(
                     follow, self._on_followed_state)
-                if self.controller.plan_horizon:
-                    # Transient local, as its commands are published: a plan sent before
-                    # this reader matched still comes.
-                    self._plan_sub = self.create_subscription(
-                        VesselCommand, command_topic(follow), self._on_followed_command,
-                        COMMAND_PUBLISHER_QOS)
-        self.assignment = msg
         pending = [step for step in self.own if step > self.answered]
         if pending:
             self._answer(max(pending))
@@ -528,7 +531,15 @@ class PolicyNode(Node):
         # a new sample comes every period, and a wait restarted by each would never end.
         if self._waiting_for is None:
             self._pair_timer.reset()
+            self._wait_started = time.monotonic()
         self._waiting_for = step
+
+    def _wait_is_over(self):
+        # The timer ends the wait; a message that comes after its end and before the timer's
+        # callback (late on a loaded host) ends it as well, rather than wait for the callback.
+        return (self._waiting_for is not None
+                and time.monotonic() - self._wait_started >= self.pair_wait()
+                and not self._awaiting_first_followed_state())
 
     def _leader_plan(self, step, timed_out):
         """``(received, window, reason)`` for step ``step``; all ``None``: wait for it.
@@ -589,6 +600,7 @@ class PolicyNode(Node):
         assignment = self.assignment
         if assignment is None or step <= self.answered:
             return
+        timed_out = timed_out or self._wait_is_over()
         own, stamp = self.own[step]
         role = ROLE_NAMES[assignment.role]
         reason = None
