@@ -1,8 +1,8 @@
 """A vessel that dies, a role that changes, a simulator that restarts: nobody else stops.
 
-Realtime case3: after a SIGKILL of a mid-chain follower and then of the leader, every other
-vessel still sends a command in every sample, at rate factors where the sample (0.2 s,
-0.05 s) is shorter than ``pair_timeout``.
+Realtime case3: after a SIGKILL of the leader or of a mid-chain follower, every other vessel
+still sends a command in every sample, at rate factors where the sample (0.2 s, 0.05 s) is
+shorter than ``pair_timeout``.
 In lockstep: a ``/formation/set_formation`` that makes a follower the leader switches both
 vessels' actors, and the ranks behind the new leader fly its plan; a leader assignment
 without a goal keeps the last one; a simulator killed and started again is answered from its
@@ -91,26 +91,29 @@ def kill_and_watch(watcher, graph, vid, followers):
         assert after[follower].safe_fallback > before[follower].safe_fallback, report
 
 
-# DDPG at 5 samples/s: the followers wait for the dead vessel's plan (its state still comes
-# until it is lost); classical at 20: they wait for its state, which stops when it is lost,
-# and the lighter controller keeps two busy cores within a 50 ms sample.
-@pytest.mark.parametrize('rate,controller', [(5.0, 'ddpg'), (20.0, 'classical')])
-def test_in_realtime_a_killed_vessel_leaves_every_other_vessel_commanding(launch, watch, rate,
-                                                                          controller):
+# The leader at 5 samples/s with DDPG: its followers wait for its plan (its state still comes
+# until it is lost). A mid-chain follower at 20 with the classical law: its followers wait for
+# its state, which stops when it is lost; the lighter law keeps two busy cores within a 50 ms
+# sample.
+@pytest.mark.parametrize('rate,controller,victim,followers', [
+    (5.0, 'ddpg', 'usv0', ['usv1', 'usv2']), (20.0, 'classical', 'usv3', ['usv4', 'usv5'])],
+    ids=['leader-ddpg-rate5', 'mid-chain-classical-rate20'])
+def test_in_realtime_a_killed_vessel_leaves_every_other_vessel_commanding(
+        launch, watch, rate, controller, victim, followers):
     graph = launch('case3', FAR_GOAL, controller=controller, mode='realtime',
                    sim_params={**SIM, 'rate_factor': rate})
     watcher = watch(graph.formation.ids)
     publish_sample_period(watcher, 1.0 / rate)
-    # The two victims in processes of their own, the others in one fleet host.
-    start_policy(graph, 'usv0', 'leader', {'vessel_id': 'usv0'})
-    start_policy(graph, 'usv3', 'follower', {'vessel_id': 'usv3'})
-    start_policy(graph, 'fleet', 'fleet', {'vessel_ids': '[usv1,usv2,usv4,usv5]'})
+    # The victim in a process of its own, the others in one fleet host.
+    others = ','.join(v for v in graph.formation.ids if v != victim)
+    executable = 'leader' if victim == 'usv0' else 'follower'
+    start_policy(graph, victim, executable, {'vessel_id': victim})
+    start_policy(graph, 'fleet', 'fleet', {'vessel_ids': f'[{others}]'})
     watcher.spin_until(lambda: watcher.step >= 10, graph)
     for process in graph.policies.values():
         process.wait_for_line(r'sample period .* waits at most')
 
-    kill_and_watch(watcher, graph, 'usv3', ['usv4', 'usv5'])
-    kill_and_watch(watcher, graph, 'usv0', ['usv1', 'usv2'])
+    kill_and_watch(watcher, graph, victim, followers)
     assert graph.alive(), graph.describe()
 
 

@@ -45,12 +45,13 @@ one held); otherwise, or when a state is not finite, the node sends the safe com
 rate 0, acceleration towards the formation speed, ``safe_fallback`` set) and logs once until
 the inputs recover.
 
-Role switches: a new role in the assignment loads (once per process, warmed up) the role's
-actor; a leader drops the followed subscriptions and sends the leader plan, a follower
-subscribes to its followed vessel. A leader assignment without a goal (NaN: the manager has
-none yet) keeps the last finite goal. A new run: an own state of a step before the last
-answered one, or of that step with another state (not a republish), means a restarted
-simulator; the node forgets the old run's samples and answers the new run from there.
+Role switches: the first assignment loads (once per process, warmed up) the actors of every
+role, so that a new role in a later assignment switches actor at once; a leader drops the
+followed subscriptions and sends the leader plan, a follower subscribes to its followed
+vessel. A leader assignment without a goal (NaN: the manager has none yet) keeps the last
+finite goal. A new run: an own state of a step before the last answered one, or of that step
+with another state (not a republish), means a restarted simulator; the node forgets the old
+run's samples and answers the new run from there.
 """
 
 import math
@@ -125,6 +126,7 @@ class VesselController:
         # Leader plan entries the follower actor observes (0: none), and those of the
         # followed vessel's own plan.
         self.plan_horizon = self.followed_plan_horizon = 0
+        self._preloaded = False
         if kind == 'ddpg':
             from usv_policy.evaluate import model_follower_layout
 
@@ -134,9 +136,30 @@ class VesselController:
             self.followed_plan_horizon = layout.followed_plan_horizon
 
     def prepare(self, role):
-        """Load (once per process) the actor of ``role``; raises on a missing/bad model."""
+        """Load (once per process) the actor of ``role``; raises on a missing/bad model.
+
+        The first call loads the other roles' actors too: a role switch at runtime (a
+        promotion to leader, a re-attachment to the other side) then costs no sample, where
+        a load in the middle of a run (0.2-0.6 s on two busy cores) would miss several.
+        Another role's actor that does not load is left out; its error comes when a
+        vessel of that role needs it.
+        """
         if self.kind != 'ddpg':
             return None
+        from usv_policy.actor import ROLES
+
+        actor = self.actor(role)
+        if not self._preloaded:
+            self._preloaded = True
+            for other in ROLES:
+                try:
+                    self.actor(other)
+                except (OSError, ValueError, RuntimeError):
+                    pass
+        return actor
+
+    def actor(self, role):
+        """Return the actor of ``role``, loaded and warmed up once per process."""
         from usv_policy.actor import load_actor
         from usv_policy.actor import model_role
 
@@ -156,7 +179,7 @@ class VesselController:
         if self.kind == 'ddpg':
             from usv_policy.rollout import vessel_command
 
-            return vessel_command(self.prepare(role), role, own, followed, goal, slot,
+            return vessel_command(self.actor(role), role, own, followed, goal, slot,
                                   self.limits, self.follower_layout, leader_plan=leader_plan,
                                   followed_own_plan=followed_own_plan, own_plan=own_plan)
         if role == LEADER:
@@ -174,7 +197,7 @@ class VesselController:
         if self.kind == 'ddpg':
             from usv_policy.rollout import leader_law
 
-            turn_rate_of = leader_law(self.prepare(LEADER), goal, self.limits)
+            turn_rate_of = leader_law(self.actor(LEADER), goal, self.limits)
         else:
             goal_xy = np.asarray(goal)
 
