@@ -28,23 +28,6 @@ SIM = {'max_steps': 100000, 'lost_after': 3}
 AFTER_LOSS = 8
 
 
-def publish_sample_period(watcher, seconds):
-    """Publish ``/sim/sample_period`` from the test if the simulator does not publish it.
-
-    A simulator that publishes it needs no help (its publisher is in the graph once the
-    watcher has its states); the same value from two publishers would change nothing.
-    """
-    from std_msgs.msg import Float64
-    from usv_graph.qos import LATCHED_QOS
-    from usv_graph.topics import SAMPLE_PERIOD_TOPIC
-
-    if watcher.node.count_publishers(SAMPLE_PERIOD_TOPIC):
-        return
-    # Latched: the policy nodes that start later get it.
-    watcher.node.create_publisher(Float64, SAMPLE_PERIOD_TOPIC, LATCHED_QOS).publish(
-        Float64(data=seconds))
-
-
 def start_policy(graph, name, executable, params):
     """Start one policy process; ``graph.alive()`` then covers it."""
     graph.policies[name] = graph.processes.start(
@@ -103,7 +86,6 @@ def test_in_realtime_a_killed_vessel_leaves_every_other_vessel_commanding(
     graph = launch('case3', FAR_GOAL, controller=controller, mode='realtime',
                    sim_params={**SIM, 'rate_factor': rate})
     watcher = watch(graph.formation.ids)
-    publish_sample_period(watcher, 1.0 / rate)
     # The victim in a process of its own, the others in one fleet host.
     others = ','.join(v for v in graph.formation.ids if v != victim)
     executable = 'leader' if victim == 'usv0' else 'follower'
