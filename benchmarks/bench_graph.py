@@ -58,12 +58,13 @@ def tree_formation(count, path):
 class Run:
     """Processes of one graph run, all stopped with SIGINT at the end."""
 
-    def __init__(self):
+    def __init__(self, logs=LOGS):
         self.processes = []
-        LOGS.mkdir(parents=True, exist_ok=True)
+        self.logs = logs
+        logs.mkdir(parents=True, exist_ok=True)
 
     def start(self, *args):
-        log = LOGS / f'{len(self.processes):02d}_{args[1]}.log'
+        log = self.logs / f'{len(self.processes):02d}_{args[1]}.log'
         with open(log, 'w', encoding='utf-8') as stream:
             process = subprocess.Popen(['ros2', 'run', *args], cwd=ROOT,
                                        stdin=subprocess.DEVNULL, stdout=stream, stderr=stream,
@@ -163,6 +164,11 @@ class Monitor:
     def _on_status(self, msg):
         self.status = msg
         self.seen.setdefault(msg.step, time.monotonic())
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.rclpy.shutdown()
 
     def reset(self):
         self.status = None
@@ -310,9 +316,7 @@ def main():
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=2) + '\n')
     print(f'wrote {args.out}')
-    monitor.executor.shutdown()
-    monitor.node.destroy_node()
-    monitor.rclpy.shutdown()
+    monitor.close()
     return 0
 
 
