@@ -2,8 +2,8 @@
 
 Per vessel: ``/<id>/state``, ``/<id>/cmd``, ``/<id>/assignment``. Graph-wide:
 ``/formation/roster``, ``/formation/status``, ``/formation/alerts``, ``/sim/goal``,
-``/sim/status``, ``/sim/sample_period``, ``/clock`` and ``/diagnostics``; services ``/formation/{join,leave,set_slot,set_formation}``
-and ``/sim/{spawn,remove,start}``.
+``/sim/status``, ``/sim/sample_period``, ``/clock`` and ``/diagnostics``; services
+``/formation/{join,leave,set_slot,set_formation}`` and ``/sim/{spawn,remove,start}``.
 """
 
 import re

@@ -55,6 +55,7 @@ from usv_formation_msgs.srv import RemoveVessel
 from usv_formation_msgs.srv import SetFormation
 from usv_formation_msgs.srv import SetSlot
 from usv_formation_msgs.srv import SpawnVessel
+from usv_graph import diagnostics
 from usv_graph.conversions import ROLE_CODES
 from usv_graph.conversions import ROLE_NAMES
 from usv_graph.conversions import sim_time
@@ -130,6 +131,7 @@ class ManagerNode(Node):
         self.params = params.values
         self.limits = load_vessel_limits(self.params['vessels'])
         self._reported_slots = set()
+        self.alerts_sent = 0
 
         self.formation = None
         if formation_file:
@@ -171,6 +173,7 @@ class ManagerNode(Node):
         self.create_service(SetSlot, SET_SLOT_SERVICE, self._on_set_slot)
         self.create_service(SetFormation, SET_FORMATION_SERVICE, self._on_set_formation)
         self._apply(self.formation, 'start')
+        self._diagnostics = diagnostics.Diagnostics(self, self.diagnostic_statuses)
         self.get_logger().info(
             f'formation manager: formation={formation_file or "(empty)"} vessels='
             f'{self.formation.ids if self.formation else []}')
@@ -248,6 +251,7 @@ class ManagerNode(Node):
         else:
             self.get_logger().warning(text)
         self._alerts_pub.publish(String(data=text))
+        self.alerts_sent += 1
 
     def _on_goal(self, msg):
         self.goal = (msg.point.x, msg.point.y)
@@ -520,6 +524,20 @@ class ManagerNode(Node):
         """Stop the simulator client's thread too."""
         self.simulator.destroy()
         return super().destroy_node()
+
+    def diagnostic_statuses(self, _change, _seconds):
+        """``/diagnostics``: the roster; WARN with lost vessels, ERROR with the leader lost."""
+        members = self._members()
+        lost = sorted(self.lost)
+        level = (diagnostics.ERROR if self.leader_lost else diagnostics.WARN if lost
+                 else diagnostics.OK)
+        message = (f'revision {self.revision}, {len(members)} members'
+                   + (f', lost: {lost}' if lost else '')
+                   + (' (the leader: nobody is promoted)' if self.leader_lost else ''))
+        return [diagnostics.make_status(
+            self, 'roster', level, message, revision=self.revision, members=members,
+            lost=lost, leader_lost=self.leader_lost, alerts_sent=self.alerts_sent,
+            simulator_reports=self.simulator_reports)]
 
 
 def main(args=None):

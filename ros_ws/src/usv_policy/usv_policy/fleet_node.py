@@ -19,6 +19,7 @@ from rclpy.parameter import Parameter
 from usv_formation.formation import FormationError
 from usv_formation.formation import LEADER
 from usv_formation.formation import load_formation
+from usv_graph import diagnostics
 from usv_graph.node_runner import declare_executor
 from usv_graph.node_runner import run_node
 from usv_graph.parameters import ParameterError
@@ -99,10 +100,21 @@ class FleetNode(Node):
             node._time_source.detach_node()
             self._time_source.attach_clock(node.get_clock())
             nodes.append(node)
+        self._diagnostics = diagnostics.Diagnostics(
+            self, lambda change, seconds: self.diagnostic_statuses(nodes, change, seconds))
         executor = self.get_parameter('executor').value
         self.get_logger().info(f'hosting {len(nodes)} policy nodes on the {executor} '
                                f'executor: {[v[0] for v in self.vessels]}')
         return nodes
+
+    def diagnostic_statuses(self, nodes, change, seconds):
+        """``/diagnostics`` of the host and of every hosted policy node, in one array."""
+        host = diagnostics.make_status(
+            self, 'host', diagnostics.OK, f'hosting {len(nodes)} policy nodes',
+            vessels=[node.vessel_id for node in nodes],
+            executor=self.get_parameter('executor').value)
+        return [host] + [status for node in nodes
+                         for status in node.diagnostic_statuses(change, seconds)]
 
 
 def make_nodes():

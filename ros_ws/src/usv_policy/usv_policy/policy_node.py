@@ -58,6 +58,7 @@ from usv_formation_msgs.msg import FormationAssignment
 from usv_formation_msgs.msg import FormationRoster
 from usv_formation_msgs.msg import VesselCommand
 from usv_formation_msgs.srv import JoinFormation
+from usv_graph import diagnostics
 from usv_graph.conversions import ROLE_NAMES
 from usv_graph.conversions import state_array
 from usv_graph.node_runner import declare_executor
@@ -241,6 +242,8 @@ class PolicyNode(Node):
         self.own_plans = {}
         self.follow_id = None
         self.commands_sent = 0
+        self.safe_commands = 0
+        self.safe_reason = None
         self._degraded = None
         self._controller_error = None
         self._cmd_pub = None
@@ -260,6 +263,9 @@ class PolicyNode(Node):
         self._roster_sub = self.create_subscription(
             FormationRoster, ROSTER_TOPIC, self._on_roster, LATCHED_QOS)
         self._wait_timer = steady_timer(self, 1.0, self._on_wait)
+        # A fleet host (which passes its shared readers) reports for all its nodes at once.
+        self._diagnostics = (None if state_subscriptions is not None
+                             else diagnostics.Diagnostics(self, self.diagnostic_statuses))
         self.get_logger().info(
             f'policy node: vessel_id={self.vessel_id or "(from the manager)"} controller='
             f'{values["controller"]} waiting for {ROSTER_TOPIC}')
@@ -551,6 +557,9 @@ class PolicyNode(Node):
                     'heading, formation speed) until the inputs recover')
         elif self._degraded is not None:
             self.get_logger().info(f'{self.vessel_id} step {step}: inputs recovered')
+        if reason is not None:
+            self.safe_commands += 1
+            self.safe_reason = reason
         self._degraded = reason
         self._publish(step, stamp, accel, turn_rate, reason is not None, received,
                       own_plan[0] if own_plan else None)
@@ -578,6 +587,33 @@ class PolicyNode(Node):
         for store in (self.own, self.followed, self.plans, self.own_plans):
             for old in [s for s in store if s < step - 1]:
                 del store[old]
+
+    def diagnostic_statuses(self, change, _seconds):
+        """``/diagnostics``: the vessel, its role and followed vessel, its commands.
+
+        WARN while it sends safe commands, or sent any in the last second (the reason of
+        the last one); ERROR without a usable actor; WARN before it has an assignment.
+        """
+        assignment = self.assignment
+        role = ROLE_NAMES.get(assignment.role, '?') if assignment is not None else ''
+        # One Changes serves every node of a fleet host: the key names the node.
+        safe = change((diagnostics.node_label(self), 'safe'), self.safe_commands)
+        if self._controller_error:
+            level, message = diagnostics.ERROR, self._controller_error
+        elif self._degraded or safe:
+            level = diagnostics.WARN
+            message = (f'sending safe commands: {self._degraded}' if self._degraded else
+                       f'{safe} safe command(s) in the last second: {self.safe_reason}')
+        elif assignment is None:
+            level = diagnostics.WARN
+            message = f'no assignment yet (waiting for {ROSTER_TOPIC} or {JOIN_SERVICE})'
+        else:
+            level, message = diagnostics.OK, self._describe(assignment)
+        return [diagnostics.make_status(
+            self, 'policy', level, message, hardware_id=self.vessel_id or '', role=role,
+            follow=self.follow_id or '', controller=self.controller.kind,
+            commands_sent=self.commands_sent, safe_commands=self.safe_commands,
+            answered_step=self.answered)]
 
 
 def run_policy_node(node_class, args=None):

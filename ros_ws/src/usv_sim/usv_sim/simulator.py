@@ -50,6 +50,7 @@ from usv_formation_msgs.msg import VesselCounters
 from usv_formation_msgs.msg import VesselState
 from usv_formation_msgs.srv import RemoveVessel
 from usv_formation_msgs.srv import SpawnVessel
+from usv_graph import diagnostics
 from usv_graph.conversions import ROLE_NAMES
 from usv_graph.conversions import sim_time
 from usv_graph.conversions import state_message
@@ -208,6 +209,7 @@ class SimulatorNode(Node):
         self._publish_goal()
         self._tick_timer = steady_timer(self, _TICK, self._on_tick)
         self._publish_step()
+        self._diagnostics = diagnostics.Diagnostics(self, self.diagnostic_statuses)
         self.get_logger().info(
             f'simulator: mode={self.mode} formation={self.formation_file or "(none)"} '
             f'vessels={list(self.vessels)} goal={self.goal} max_steps='
@@ -522,6 +524,51 @@ class SimulatorNode(Node):
             f'run ended at step {self.step} ({self.reason}), leader {status.goal_distance:.2f} m '
             f'from the goal; latency p50 {status.latency_p50_ms:.2f} ms p99 '
             f'{status.latency_p99_ms:.2f} ms; {counters}')
+
+    def diagnostic_statuses(self, change, seconds):
+        """``/diagnostics``: the run, and one status per vessel with its counters.
+
+        A vessel is WARN when in the last second it missed a step, sent a safe command or
+        had a command refused (late, early, a second one, non-finite), and ERROR once it is
+        no longer simulated (lost, or removed).
+        """
+        steps = change('step', self.step)
+        active = self._active()
+        state = ('held at step 0' if self.held else f'ended ({self.reason})' if self.done
+                 else 'running')
+        latencies = self.latencies
+        statuses = [diagnostics.make_status(
+            self, 'run', diagnostics.OK, f'{self.mode}, {state}, step {self.step}',
+            step=self.step, steps_per_s=steps / seconds if seconds > 0 else 0.0,
+            mode=self.mode, done=self.done, reason=self.reason, held=self.held,
+            active_vessels=len(active), vessels=len(self.vessels),
+            goal_distance_m=self._goal_distance(),
+            latency_p50_ms=latencies.percentile(50.0),
+            latency_p99_ms=latencies.percentile(99.0))]
+        for vessel in self.vessels.values():
+            counters = vessel.counters
+            recent = {what: change((vessel.id, what), getattr(counters, what))
+                      for what in ('missing', 'safe_fallback', 'rejected_step',
+                                   'rejected_nonfinite')}
+            if not vessel.active:
+                level = diagnostics.ERROR
+                lost = vessel.streak >= self.params.values['lost_after']
+                message = (f'lost (no command for {vessel.streak} samples)' if lost
+                           else 'removed') + ', no longer simulated'
+            elif any(recent.values()):
+                level = diagnostics.WARN
+                message = 'in the last second: ' + ', '.join(
+                    f'{count} {what.replace("_", " ")}' for what, count in recent.items()
+                    if count)
+            else:
+                level, message = diagnostics.OK, 'commanded every step'
+            statuses.append(diagnostics.make_status(
+                self, vessel.id, level, message, hardware_id=vessel.id, role=vessel.role,
+                active=vessel.active, commands=counters.commands, missing=counters.missing,
+                rejected_step=counters.rejected_step,
+                rejected_nonfinite=counters.rejected_nonfinite,
+                safe_fallback=counters.safe_fallback))
+        return statuses
 
 
 def main(args=None):

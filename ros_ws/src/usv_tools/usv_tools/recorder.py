@@ -45,6 +45,7 @@ from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from usv_graph import diagnostics
 from usv_graph.node_runner import end_process
 from usv_graph.node_runner import init_ros
 from usv_graph.node_runner import pin_threads_to_one_cpu
@@ -145,6 +146,7 @@ class RecorderNode(Node):
             f'({storage}, split every {split:g} s)')
         self._discover()
         self._timer = self.create_timer(period, self._discover)
+        self._diagnostics = diagnostics.Diagnostics(self, self.diagnostic_statuses)
 
     def _discover(self):
         wanted = None if self.record_all else set(self.topics)
@@ -209,6 +211,18 @@ class RecorderNode(Node):
         for subscription in self.subscriptions_by_topic.values():
             self.destroy_subscription(subscription)
         return self.writer.close()
+
+    def diagnostic_statuses(self, change, seconds):
+        """``/diagnostics``: the bag, the topics and messages; WARN with topics it skips."""
+        received = change('received', self.received)
+        skipped = sorted(self.skipped)
+        return [diagnostics.make_status(
+            self, 'bag', diagnostics.WARN if skipped else diagnostics.OK,
+            f'recording {len(self.subscriptions_by_topic)} topics into {self.output!r}'
+            + (f'; not recording {skipped}' if skipped else ''),
+            output=self.output, topics=len(self.subscriptions_by_topic),
+            topics_with_messages=len(self.topics_with_messages), messages=self.received,
+            messages_per_s=received / seconds if seconds > 0 else 0.0, skipped=skipped)]
 
 
 def _spin_until_stopped(executor, node, stop):

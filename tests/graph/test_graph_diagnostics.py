@@ -1,0 +1,118 @@
+"""/diagnostics: every node of the graph reports its health, and a loss shows in the levels."""
+
+import signal
+
+from graph_harness import set_parameter
+import pytest
+
+pytestmark = pytest.mark.ros
+
+FAR_GOAL = (250.0, 100000.0)
+IN_PROCESSES = ('usv0', 'usv1', 'usv2', 'usv3', 'usv5')
+IN_FLEET = ('usv4', 'usv6')
+
+
+def expected_names(ids):
+    """Status name -> hardware id of every status the graph of this test reports."""
+    names = {'simulator: run': '', 'formation_manager: roster': '', 'fleet: host': '',
+             'recorder: bag': '', 'usv0/leader: policy': 'usv0'}
+    names.update({f'simulator: {vid}': vid for vid in ids})
+    names.update({f'{vid}/follower: policy': vid for vid in ids if vid != 'usv0'})
+    return names
+
+
+class Diagnostics:
+    """Every DiagnosticStatus the test node receives on /diagnostics, in arrival order."""
+
+    def __init__(self, node):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from usv_graph.qos import DIAGNOSTICS_QOS
+        from usv_graph.topics import DIAGNOSTICS_TOPIC
+
+        self.statuses = []
+        node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                 lambda msg: self.statuses.extend(msg.status), DIAGNOSTICS_QOS)
+
+    def since(self, mark):
+        """Name -> the statuses of that name received after the first ``mark``."""
+        by_name = {}
+        for status in self.statuses[mark:]:
+            by_name.setdefault(status.name, []).append(status)
+        return by_name
+
+    def newest(self, mark, name):
+        """Return the newest status of ``name`` received after ``mark``, or None."""
+        return self.since(mark).get(name, [None])[-1]
+
+
+def level(status):
+    from usv_graph.diagnostics import LEVEL_NAMES
+
+    return 'none' if status is None else LEVEL_NAMES[status.level]
+
+
+def test_every_node_reports_and_a_lost_follower_shows_as_error_and_its_followers_warn(
+        launch, watch, processes, ros_harness, tmp_path):
+    # arrow7: usv1 leads usv3 (left) and usv5 (right) and its own leader has usv2 on the
+    # other side, so when usv1 is lost its followers cannot be re-attached and keep sending
+    # safe commands: their WARN lasts, whatever the lockstep pace.
+    graph = launch('arrow7', FAR_GOAL, sim_params={'max_steps': 100000, 'lost_after': 3})
+    ids = graph.formation.ids
+    watcher = watch(ids)
+    diagnostics = Diagnostics(watcher.node)
+    # Before the policies, so that its participant is among those every process pings.
+    recorder = processes.start(['ros2', 'run', 'usv_tools', 'recorder', '--ros-args', '-p',
+                                f'output:={tmp_path / "bag"}', '-p', 'all:=true'])
+    recorder.wait_for_line(r'recording all topics')
+    graph.start_policies(IN_PROCESSES)
+    graph.policies['fleet'] = processes.start(
+        ['ros2', 'run', 'usv_policy', 'fleet', '--ros-args', '-p',
+         f'vessel_ids:=[{",".join(IN_FLEET)}]', '-p', 'controller:=classical'])
+    watcher.spin_until(lambda: watcher.step >= 30, graph)
+
+    # Two reports of every status after that: the second covers a whole second of running.
+    names = expected_names(ids)
+    mark = len(diagnostics.statuses)
+    watcher.spin_until(lambda: all(len(diagnostics.since(mark).get(name, [])) >= 2
+                                   for name in names), graph)
+    for name, hardware_id in names.items():
+        status = diagnostics.newest(mark, name)
+        assert level(status) == 'OK', f'{status}\n{graph.describe()}'
+        assert status.hardware_id == hardware_id, status
+    run = {v.key: v.value for v in diagnostics.newest(mark, 'simulator: run').values}
+    assert run['mode'] == 'lockstep' and int(run['step']) >= 30, run
+    usv3 = {v.key: v.value for v in diagnostics.newest(mark, 'usv3/follower: policy').values}
+    assert usv3['role'] == 'left' and usv3['follow'] == 'usv1', usv3
+    assert int(usv3['commands_sent']) >= 30, usv3
+
+    # The survivors must not wait the harness's 5 s per step for the dead vessel.
+    assert set_parameter(ros_harness, watcher.node, '/simulator', 'lockstep_timeout',
+                         1.0).successful
+    victim = graph.policies.pop('usv1')
+    victim._signal_group(signal.SIGKILL)
+    victim.wait()
+    mark = len(diagnostics.statuses)
+    wanted = {'simulator: usv1': 'ERROR', 'usv3/follower: policy': 'WARN',
+              'usv5/follower: policy': 'WARN', 'simulator: usv3': 'WARN',
+              'formation_manager: roster': 'WARN'}
+    watcher.spin_until(lambda: all(level(diagnostics.newest(mark, name)) == want
+                                   for name, want in wanted.items()), graph)
+    assert 'lost' in diagnostics.newest(mark, 'simulator: usv1').message
+    for vid in ('usv3', 'usv5'):
+        message = diagnostics.newest(mark, f'{vid}/follower: policy').message
+        assert 'safe command' in message and 'usv1' in message, message
+    assert 'usv1' in diagnostics.newest(mark, 'formation_manager: roster').message
+    # Everyone else goes on as before.
+    for name in ('usv0/leader: policy', 'usv2/follower: policy', 'usv4/follower: policy',
+                 'simulator: run', 'recorder: bag'):
+        assert level(diagnostics.newest(mark, name)) == 'OK', diagnostics.newest(mark, name)
+
+
+def test_changes_count_growth_per_reading_and_a_restarted_counter_from_zero():
+    from usv_graph.diagnostics import Changes
+
+    change = Changes()
+    assert [change('missing', v) for v in (2, 2, 5)] == [2, 0, 3]
+    # A new simulator run (or a vessel that rejoined) starts its counters at 0 again.
+    assert change('missing', 1) == 1
+    assert change(('usv1', 'missing'), 4) == 4
