@@ -38,6 +38,7 @@ import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 LOGS = ROOT / 'output' / 'bench_logs'
+_LEASES = []
 
 
 def tree_formation(count, path):
@@ -182,6 +183,36 @@ class Monitor:
             self.executor.spin_once(timeout_sec=0.1)
 
 
+def lease_ros_domain(name):
+    """Run on a ROS_DOMAIN_ID no other run on this machine holds, as the tests do.
+
+    The lease (usv_tools.domain_lease) is held until this process exits; an environment that
+    sets ROS_DOMAIN_ID keeps it. Discovery stays on this host.
+    """
+    if 'ROS_DOMAIN_ID' not in os.environ:
+        from usv_tools.domain_lease import lease_domain
+
+        _LEASES.append(lease_domain(name))
+        os.environ['ROS_DOMAIN_ID'] = str(_LEASES[-1].domain_id)
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+
+def start_simulator_and_manager(run, monitor, formation_path, *sim_params):
+    """Start the simulator (``-p`` texts ``sim_params``), then the manager; return both.
+
+    The monitor matches the simulator's status before the manager starts: a fast graph runs
+    its samples in well under a second, and a monitor that matched later could miss the run.
+    """
+    sim = run.start('usv_sim', 'simulator', '--ros-args', '-p', f'formation:={formation_path}',
+                    *(arg for param in sim_params for arg in ('-p', param)))
+    wait_started(sim, 'simulator: mode=')
+    monitor.spin_until(lambda: monitor.status is not None, 60.0)
+    manager = run.start('usv_manager', 'manager', '--ros-args', '-p',
+                        f'formation:={formation_path}')
+    wait_started(manager, 'formation manager:')
+    return sim, manager
+
+
 def wait_started(process, text, timeout=60.0):
     """Block until the process logs ``text``."""
     deadline = time.monotonic() + timeout
@@ -202,17 +233,9 @@ def run_graph(monitor, formation_path, ids, host, mode, steps, controller, durat
     monitor.reset()
     run = Run()
     try:
-        sim = run.start('usv_sim', 'simulator', '--ros-args', '-p',
-                        f'formation:={formation_path}', '-p', 'goal:=[250.0,100000.0]',
-                        '-p', f'mode:={mode}', '-p', f'max_steps:={steps}', '-p',
-                        'rate_factor:=1.0')
-        wait_started(sim, 'simulator: mode=')
-        # A fast graph runs its samples in well under a second: unless the monitor has
-        # matched the simulator's status before the policies start, it can miss the run.
-        monitor.spin_until(lambda: monitor.status is not None, 60.0)
-        manager = run.start('usv_manager', 'manager', '--ros-args', '-p',
-                            f'formation:={formation_path}')
-        wait_started(manager, 'formation manager:')
+        sim, manager = start_simulator_and_manager(
+            run, monitor, formation_path, 'goal:=[250.0,100000.0]', f'mode:={mode}',
+            f'max_steps:={steps}', 'rate_factor:=1.0')
         policies = []
         if host == 'fleet':
             policies.append(run.start('usv_policy', 'fleet', '--ros-args', '-p',
@@ -259,13 +282,7 @@ def main():
                         help='controller of every policy node (ddpg: the actors in models/)')
     parser.add_argument('--out', default=str(ROOT / 'output' / 'bench_graph.json'))
     args = parser.parse_args()
-    if 'ROS_DOMAIN_ID' not in os.environ:
-        # As the tests and the mission runner do: a domain no other run on this machine holds.
-        from usv_tools.domain_lease import lease_domain
-
-        lease = lease_domain('bench_graph')  # held until this process exits
-        os.environ['ROS_DOMAIN_ID'] = str(lease.domain_id)
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    lease_ros_domain('bench_graph')
     monitor = Monitor()
     result = {'machine': {'cpus': os.cpu_count(), 'platform': platform.platform(),
                           'python': sys.version.split()[0],

@@ -28,12 +28,13 @@ import sys
 import time
 
 from bench_graph import cpu_seconds
+from bench_graph import lease_ros_domain
 from bench_graph import Monitor
 from bench_graph import reference_cpu_ms
 from bench_graph import ROOT
 from bench_graph import rss_mb
 from bench_graph import Run
-from bench_graph import wait_started
+from bench_graph import start_simulator_and_manager
 import yaml
 
 PROCESSES = ('simulator', 'manager', 'fleet')
@@ -115,12 +116,7 @@ def main():
     formation = (ROOT / args.formation).resolve()
     ids = [v['id'] for v in yaml.safe_load(formation.read_text())['vessels']]
     out = Path(args.out) if args.out else ROOT / 'output' / f'soak-{len(ids)}.json'
-    if 'ROS_DOMAIN_ID' not in os.environ:
-        from usv_tools.domain_lease import lease_domain
-
-        lease = lease_domain(f'soak_{len(ids)}')  # held until this process exits
-        os.environ['ROS_DOMAIN_ID'] = str(lease.domain_id)
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    lease_ros_domain(f'soak_{len(ids)}')
     stop = []
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda received, _frame: stop.append(received))
@@ -137,15 +133,9 @@ def main():
     run = Run(ROOT / 'output' / f'soak_logs-{len(ids)}')
     started = time.monotonic()
     try:
-        sim = run.start('usv_sim', 'simulator', '--ros-args', '-p', f'formation:={formation}',
-                        '-p', f'goal:=[{goal[0]!r},{goal[1]!r}]', '-p', 'mode:=lockstep',
-                        '-p', f'max_steps:={args.samples}',
-                        '-p', f'lockstep_timeout:={args.lockstep_timeout}')
-        wait_started(sim, 'simulator: mode=')
-        monitor.spin_until(lambda: monitor.status is not None, 60.0)
-        manager = run.start('usv_manager', 'manager', '--ros-args', '-p',
-                            f'formation:={formation}')
-        wait_started(manager, 'formation manager:')
+        sim, manager = start_simulator_and_manager(
+            run, monitor, formation, f'goal:=[{goal[0]!r},{goal[1]!r}]', 'mode:=lockstep',
+            f'max_steps:={args.samples}', f'lockstep_timeout:={args.lockstep_timeout}')
         fleet = run.start('usv_policy', 'fleet', '--ros-args', '-p', f'formation:={formation}',
                           '-p', 'controller:=ddpg')
         processes = dict(zip(PROCESSES, (sim, manager, fleet)))

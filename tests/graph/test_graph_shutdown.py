@@ -12,24 +12,32 @@ pytestmark = pytest.mark.ros
 
 
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
-def test_every_node_exits_cleanly(launch, watch, processes, signum):
+def test_every_node_exits_cleanly(launch, watch, processes, signum, tmp_path):
+    # Every kind: simulator, manager, leader and follower processes, a fleet host whose node
+    # waits to join, a recorder; each gets the signal while the graph runs and publishes.
     graph = launch('case1', (250.0, 100000.0), sim_params={'max_steps': 100000})
     watcher = watch(graph.formation.ids)
+    recorder = processes.start(['ros2', 'run', 'usv_tools', 'recorder', '--ros-args', '-p',
+                                f'output:={tmp_path / "bag"}', '-p', 'all:=true'])
+    recorder.wait_for_line(r'recording all topics')
     graph.start_policies()
     fleet = processes.start(['ros2', 'run', 'usv_policy', 'fleet', '--ros-args', '-p',
                              'vessel_ids:=[usv9]', '-p', 'controller:=classical'])
     watcher.spin_until(lambda: watcher.step >= 20, graph)
     fleet.wait_for_line('hosting 1 policy nodes')
-    every = [*graph.policies.values(), fleet, graph.manager, graph.sim]
+    recorder.wait_for_line(r'/clock: first message recorded')
+    every = [*graph.policies.values(), fleet, graph.manager, graph.sim, recorder]
     for process in every:
         process._signal_group(signum)
     for process in every:
+        # 0, not -9: nobody (the harness's safety net included) had to SIGKILL it.
         assert process.wait() == 0, process.describe()
         output = process.stdout + process.stderr
         # The EventsExecutor reports a callback that failed as '[FATAL] ...' plus 'File ...'
         # lines without the word Traceback.
         for sign in ('Traceback', 'File "', '[FATAL]'):
             assert sign not in output, process.describe()
+    assert 'closed bag' in recorder.stderr, recorder.describe()
 
 
 ENDING = """

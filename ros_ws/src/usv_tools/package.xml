@@ -25,6 +25,7 @@
   <exec_depend>usv_policy</exec_depend>
   <exec_depend>usv_sim</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -23,7 +23,7 @@ setup(
             'echo = usv_tools.echo:main',
             'recorder = usv_tools.recorder:main',
             'analyze = usv_tools.analyze:main',
-            'mission = usv_tools.mission:main',
+            'mission = usv_tools.mission:entry_point',
         ],
     },
 )

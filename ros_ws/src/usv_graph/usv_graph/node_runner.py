@@ -8,6 +8,7 @@ them, shuts the context down and ends the process with the exit code.
 import contextlib
 import ctypes
 import os
+from pathlib import Path
 import signal
 import sys
 import time
@@ -25,8 +26,12 @@ from usv_graph.parameters import ParameterError
 from usv_graph.parameters import refuse_unknown_overrides
 
 EXECUTORS = ('events', 'single')
-# Fast DDS repairs a lost sample when its writer's next heartbeat (every 3 s) reveals the gap.
-DELIVERY_GRACE_S = 3.5
+# The writers' heartbeat period (0.5 s) in the Fast DDS profile every node loads: a reader
+# acknowledges, or asks for a lost sample again, when a heartbeat asks.
+FASTDDS_PROFILE = Path(__file__).with_name('fastdds_profile.xml')
+FASTDDS_PROFILE_ENV = 'FASTRTPS_DEFAULT_PROFILES_FILE'
+# Three heartbeats: time to acknowledge the last samples or to repair one that was lost.
+DELIVERY_GRACE_S = 1.5
 
 
 def declare_executor(declare):
@@ -39,13 +44,19 @@ def declare_executor(declare):
 
 
 def init_ros(args=None, **kwargs):
-    """``rclpy.init``; ParameterError (one line) for ROS arguments rcl cannot parse.
+    """``rclpy.init`` with usv_graph's Fast DDS profile; ParameterError for bad ROS arguments.
+
+    The profile (:data:`FASTDDS_PROFILE`) sets the writers' heartbeat period, unless
+    ``FASTRTPS_DEFAULT_PROFILES_FILE`` names another one. ParameterError (one line) is for
+    ROS arguments rcl cannot parse.
 
     rcl knows no ``--help`` among ``--ros-args`` and refuses a malformed ``-p`` or a
     missing params file; rclpy raises either as a pybind11 exception with a traceback.
     """
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
+    # Read when the process's first participant is created; a profile of the user's own wins.
+    os.environ.setdefault(FASTDDS_PROFILE_ENV, str(FASTDDS_PROFILE))
     try:
         rclpy.init(args=args, **kwargs)
     except _rclpy.UnknownROSArgsError as error:

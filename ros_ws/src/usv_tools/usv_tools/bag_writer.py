@@ -26,17 +26,24 @@ import time
 
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer
-from ruamel.yaml import YAML
+import yaml
 
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 SUFFIX = {'mcap': '.mcap', 'sqlite3': '.db3'}
 _STOP = object()
+# libyaml's C parser and emitter where PyYAML has them: the pure-Python YAML of rosbags'
+# ruamel took 0.6 s of the recorder's close on a shared 2-core host to read a file's
+# metadata.yaml back and write the merged one (27 topics).
+_YAML_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+_YAML_DUMPER = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)
 
 
-def _yaml():
-    yaml = YAML(typ='safe')
-    yaml.default_flow_style = False
-    return yaml
+def _load_yaml(stream):
+    return yaml.load(stream, Loader=_YAML_LOADER)
+
+
+def _dump_yaml(data, stream):
+    yaml.dump(data, stream, Dumper=_YAML_DUMPER, default_flow_style=False, sort_keys=False)
 
 
 class SplitBagWriter:
@@ -168,7 +175,7 @@ class SplitBagWriter:
         name = directory.name + SUFFIX[self.storage]
         (directory / name).replace(self.path / name)
         with open(directory / 'metadata.yaml', encoding='utf-8') as stream:
-            self._file_metadata.append(_yaml().load(stream)['rosbag2_bagfile_information'])
+            self._file_metadata.append(_load_yaml(stream)['rosbag2_bagfile_information'])
         shutil.rmtree(directory)
         self.files.append(name)
         self._write_metadata()
@@ -206,5 +213,5 @@ class SplitBagWriter:
         target = self.path / 'metadata.yaml'
         temporary = target.with_suffix('.yaml.tmp')
         with open(temporary, 'w', encoding='utf-8') as stream:
-            _yaml().dump({'rosbag2_bagfile_information': information}, stream)
+            _dump_yaml({'rosbag2_bagfile_information': information}, stream)
         temporary.replace(target)

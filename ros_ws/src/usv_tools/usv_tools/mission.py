@@ -112,15 +112,23 @@ class Child:
         return '\n'.join(self.log_text().splitlines()[-lines:])
 
 
-def stop_children(children, grace):
+def signal_children(children):
+    """SIGINT every group; return when (``time.monotonic()``)."""
+    for child in children:
+        child.signal_group(signal.SIGINT)
+    return time.monotonic()
+
+
+def stop_children(children, grace, signalled=None):
     """SIGINT every group, SIGKILL what is left after grace seconds.
+
+    ``signalled``: when :func:`signal_children` sent the SIGINT already.
 
     Return ``(stopped, killed)``: how many seconds after the SIGINT each process that exited
     by itself took (name -> s), and the names of those that were killed.
     """
-    for child in children:
-        child.signal_group(signal.SIGINT)
-    signalled = time.monotonic()
+    if signalled is None:
+        signalled = signal_children(children)
     deadline = signalled + grace
     stopped = {}
     waiting = list(children)
@@ -352,18 +360,24 @@ class Mission:
     def shutdown(self):
         """Stop the graph, then the recorder; close the runner's node. Idempotent."""
         if self.others:
-            stopped, killed = stop_children(list(reversed(self.others)), STOP_GRACE_S)
+            children = list(reversed(self.others))
+            signalled = signal_children(children)
+            # While they stop: the runner's node reads their status topics, and a node waits
+            # for its last samples to be acknowledged by every reader before it exits.
+            self._close_monitor()
+            stopped, killed = stop_children(children, STOP_GRACE_S, signalled)
             if stopped:
                 slowest = max(stopped, key=stopped.get)
+                codes = {child.spec.name: child.popen.returncode for child in children
+                         if child.spec.name in stopped and child.popen.returncode != 0}
                 self.say(f'{len(stopped)} of {len(self.others)} processes exited by '
                          f'themselves within {stopped[slowest]:.2f} s of SIGINT (the last: '
-                         f'{slowest})')
+                         f'{slowest}), ' + (f'exit codes {codes}' if codes
+                                            else 'all with exit code 0'))
             if killed:
                 self.say(f'killed (SIGKILL) after {STOP_GRACE_S:g} s: {killed}')
             self.others = []
-        if self.monitor is not None:
-            self.monitor.close()
-            self.monitor = None
+        self._close_monitor()
         if self.recorder is not None:
             # A signal that arrives before the recorder installed its handlers would end it
             # without a bag: let it get that far first.
@@ -376,6 +390,11 @@ class Mission:
                 self.say(f'the recorder closed the bag and exited {stopped["recorder"]:.2f} s '
                          'after SIGINT')
             self.recorder = None
+
+    def _close_monitor(self):
+        if self.monitor is not None:
+            self.monitor.close()
+            self.monitor = None
 
 
 def build_parser():
@@ -527,5 +546,17 @@ def main(argv=None):
     return analyze_mission(config, formation, output, sys.stdout)
 
 
+def entry_point():
+    """``ros2 run usv_tools mission``: :func:`main`, then end the process at once.
+
+    Every process it started has exited and its own node is closed by then; the
+    interpreter's teardown of the modules it loaded (rclpy, numpy, the analysis) took the
+    runner 0.8 s after its last line (``usv_graph.node_runner.end_process``).
+    """
+    from usv_graph.node_runner import end_process
+
+    end_process(main())
+
+
 if __name__ == '__main__':
-    sys.exit(main())
+    entry_point()
