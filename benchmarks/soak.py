@@ -117,9 +117,6 @@ def main():
     ids = [v['id'] for v in yaml.safe_load(formation.read_text())['vessels']]
     out = Path(args.out) if args.out else ROOT / 'output' / f'soak-{len(ids)}.json'
     lease_ros_domain(f'soak_{len(ids)}')
-    stop = []
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda received, _frame: stop.append(received))
     goal = far_goal(formation)
     result = {'formation': formation.stem, 'vessels': len(ids), 'samples': args.samples,
               'every': args.every, 'warmup': args.warmup, 'goal': goal,
@@ -130,6 +127,11 @@ def main():
                           'reference_cpu_ms_start': reference_cpu_ms()},
               'records': []}
     monitor = Monitor()
+    # After rclpy.init, whose handlers would shut the monitor's context down under its spin:
+    # a signal ends the run between records, and the JSON and the curve are still written.
+    stop = []
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda received, _frame: stop.append(received))
     run = Run(ROOT / 'output' / f'soak_logs-{len(ids)}')
     started = time.monotonic()
     try:

@@ -2,6 +2,7 @@
 
 import signal
 
+from graph_harness import call
 from graph_harness import set_parameter
 import pytest
 
@@ -106,6 +107,22 @@ def test_every_node_reports_and_a_lost_follower_shows_as_error_and_its_followers
     for name in ('usv0/leader: policy', 'usv2/follower: policy', 'usv4/follower: policy',
                  'simulator: run', 'recorder: bag'):
         assert level(diagnostics.newest(mark, name)) == 'OK', diagnostics.newest(mark, name)
+
+    # A vessel removed while its node runs on (in the fleet host): ERROR 'removed'; its node,
+    # answering nothing, keeps only the last 100 states of the vessel it follows.
+    from usv_formation_msgs.srv import RemoveVessel
+
+    assert call(ros_harness, watcher.node, RemoveVessel, '/sim/remove',
+                RemoveVessel.Request(id='usv6')).success
+    removed_at = watcher.step
+    watcher.spin_until(lambda: watcher.step >= removed_at + 150, graph)
+    mark = len(diagnostics.statuses)
+    watcher.spin_until(lambda: diagnostics.newest(mark, 'usv6/follower: policy') is not None
+                       and diagnostics.newest(mark, 'simulator: usv6') is not None, graph)
+    status = diagnostics.newest(mark, 'simulator: usv6')
+    assert level(status) == 'ERROR' and 'removed' in status.message, status
+    usv6 = {v.key: v.value for v in diagnostics.newest(mark, 'usv6/follower: policy').values}
+    assert 0 < int(usv6['followed_samples_kept']) <= 100, usv6
 
 
 def test_changes_count_growth_per_reading_and_a_restarted_counter_from_zero():

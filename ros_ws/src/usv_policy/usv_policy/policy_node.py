@@ -87,6 +87,9 @@ _SIDES = {'any': JoinFormation.Request.ROLE_ANY, 'left': JoinFormation.Request.R
           'right': JoinFormation.Request.ROLE_RIGHT}
 # Actors are shared by every node of a process (fleet host): one load per file.
 _ACTORS = {}
+# Samples of the followed vessel kept ahead of the node's own: a node whose own states stopped
+# (its vessel lost or removed while the node runs on) would otherwise keep every later one.
+_KEPT_AHEAD = 100
 
 
 class VesselController:
@@ -417,6 +420,7 @@ class PolicyNode(Node):
         if msg.id != self.follow_id:
             return
         self.followed[msg.step] = state_array(msg)
+        _forget_far_behind(self.followed, msg.step)
         if msg.step in self.own and msg.step > self.answered:
             self._answer(msg.step)
 
@@ -425,6 +429,8 @@ class PolicyNode(Node):
             return
         self.plans[msg.step] = (msg.leader_plan_step, np.array(msg.leader_plan, dtype=float))
         self.own_plans[msg.step] = np.array(msg.own_plan, dtype=float)
+        _forget_far_behind(self.plans, msg.step)
+        _forget_far_behind(self.own_plans, msg.step)
         self._plan_seen = True
         # The command of step k - 1 is the one a follower waits for at step k.
         pending = [step for step in self.own if step > self.answered]
@@ -613,7 +619,18 @@ class PolicyNode(Node):
             self, 'policy', level, message, hardware_id=self.vessel_id or '', role=role,
             follow=self.follow_id or '', controller=self.controller.kind,
             commands_sent=self.commands_sent, safe_commands=self.safe_commands,
-            answered_step=self.answered)]
+            answered_step=self.answered, followed_samples_kept=len(self.followed))]
+
+
+def _forget_far_behind(store, step):
+    """Drop the entries of ``store`` (step -> data) :data:`_KEPT_AHEAD` or more before ``step``.
+
+    Answering prunes the stores to the steps it still needs; this bounds them while the node
+    answers nothing.
+    """
+    if len(store) > _KEPT_AHEAD:
+        for old in [s for s in store if s <= step - _KEPT_AHEAD]:
+            del store[old]
 
 
 def run_policy_node(node_class, args=None):
