@@ -86,30 +86,9 @@ def test_every_node_reports_and_a_lost_follower_shows_as_error_and_its_followers
     assert usv3['role'] == 'left' and usv3['follow'] == 'usv1', usv3
     assert int(usv3['commands_sent']) >= 30, usv3
 
-    # The survivors must not wait the harness's 5 s per step for the dead vessel.
-    assert set_parameter(ros_harness, watcher.node, '/simulator', 'lockstep_timeout',
-                         1.0).successful
-    victim = graph.policies.pop('usv1')
-    victim._signal_group(signal.SIGKILL)
-    victim.wait()
-    mark = len(diagnostics.statuses)
-    wanted = {'simulator: usv1': 'ERROR', 'usv3/follower: policy': 'WARN',
-              'usv5/follower: policy': 'WARN', 'simulator: usv3': 'WARN',
-              'formation_manager: roster': 'WARN'}
-    watcher.spin_until(lambda: all(level(diagnostics.newest(mark, name)) == want
-                                   for name, want in wanted.items()), graph)
-    assert 'lost' in diagnostics.newest(mark, 'simulator: usv1').message
-    for vid in ('usv3', 'usv5'):
-        message = diagnostics.newest(mark, f'{vid}/follower: policy').message
-        assert 'safe command' in message and 'usv1' in message, message
-    assert 'usv1' in diagnostics.newest(mark, 'formation_manager: roster').message
-    # Everyone else goes on as before.
-    for name in ('usv0/leader: policy', 'usv2/follower: policy', 'usv4/follower: policy',
-                 'simulator: run', 'recorder: bag'):
-        assert level(diagnostics.newest(mark, name)) == 'OK', diagnostics.newest(mark, name)
-
     # A vessel removed while its node runs on (in the fleet host): ERROR 'removed'; its node,
-    # answering nothing, keeps only the last 100 states of the vessel it follows.
+    # answering nothing, keeps only the last 100 states of the vessel it follows. (Before the
+    # kill: afterwards every step waits for the safe commands' pair timeout.)
     from usv_formation_msgs.srv import RemoveVessel
 
     assert call(ros_harness, watcher.node, RemoveVessel, '/sim/remove',
@@ -123,6 +102,30 @@ def test_every_node_reports_and_a_lost_follower_shows_as_error_and_its_followers
     assert level(status) == 'ERROR' and 'removed' in status.message, status
     usv6 = {v.key: v.value for v in diagnostics.newest(mark, 'usv6/follower: policy').values}
     assert 0 < int(usv6['followed_samples_kept']) <= 100, usv6
+
+    # The survivors must not wait the harness's 5 s per step for the dead vessel.
+    assert set_parameter(ros_harness, watcher.node, '/simulator', 'lockstep_timeout',
+                         1.0).successful
+    victim = graph.policies.pop('usv1')
+    victim._signal_group(signal.SIGKILL)
+    victim.wait()
+    mark = len(diagnostics.statuses)
+    wanted = {'simulator: usv1': 'ERROR', 'usv3/follower: policy': 'WARN',
+              'usv5/follower: policy': 'WARN', 'simulator: usv3': 'WARN',
+              'formation_manager: roster': 'WARN'}
+    # The roster is WARN since usv6 left the formation; it names usv1 once that is lost.
+    watcher.spin_until(lambda: all(level(diagnostics.newest(mark, name)) == want
+                                   for name, want in wanted.items())
+                       and 'usv1' in diagnostics.newest(mark, 'formation_manager: roster').message,
+                       graph)
+    assert 'lost' in diagnostics.newest(mark, 'simulator: usv1').message
+    for vid in ('usv3', 'usv5'):
+        message = diagnostics.newest(mark, f'{vid}/follower: policy').message
+        assert 'safe command' in message and 'usv1' in message, message
+    # Everyone else goes on as before.
+    for name in ('usv0/leader: policy', 'usv2/follower: policy', 'usv4/follower: policy',
+                 'simulator: run', 'recorder: bag'):
+        assert level(diagnostics.newest(mark, name)) == 'OK', diagnostics.newest(mark, name)
 
 
 def test_changes_count_growth_per_reading_and_a_restarted_counter_from_zero():
