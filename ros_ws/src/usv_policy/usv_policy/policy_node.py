@@ -68,6 +68,7 @@ from usv_formation_msgs.msg import FormationAssignment
 from usv_formation_msgs.msg import FormationRoster
 from usv_formation_msgs.msg import VesselCommand
 from usv_formation_msgs.srv import JoinFormation
+from usv_graph import diagnostics
 from usv_graph.conversions import assignment_error
 from usv_graph.conversions import ROLE_NAMES
 from usv_graph.conversions import state_array
@@ -107,6 +108,9 @@ _ACTORS = {}
 WAIT_SHARE_OF_SAMPLE = 0.25
 # Calls after which TorchScript runs a module's optimised graph (_warm_up).
 _WARM_UP_CALLS = 3
+# Samples of the followed vessel kept ahead of the node's own: a node whose own states stopped
+# (its vessel lost or removed while the node runs on) would otherwise keep every later one.
+_KEPT_AHEAD = 100
 
 
 class VesselController:
@@ -302,6 +306,8 @@ class PolicyNode(Node):
         self.own_plans = {}
         self.follow_id = None
         self.commands_sent = 0
+        self.safe_commands = 0
+        self.safe_reason = None
         self._degraded = None
         self._controller_error = None
         self._cmd_pub = None
@@ -323,6 +329,9 @@ class PolicyNode(Node):
         self._roster_sub = self.create_subscription(
             FormationRoster, ROSTER_TOPIC, self._on_roster, LATCHED_QOS)
         self._wait_timer = steady_timer(self, 1.0, self._on_wait)
+        # A fleet host (which passes its shared readers) reports for all its nodes at once.
+        self._diagnostics = (None if shared_subscriptions is not None
+                             else diagnostics.Diagnostics(self, self.diagnostic_statuses))
         self.get_logger().info(
             f'policy node: vessel_id={self.vessel_id or "(from the manager)"} controller='
             f'{values["controller"]} waiting for {ROSTER_TOPIC}')
@@ -541,6 +550,7 @@ class PolicyNode(Node):
             return
         _forget_after(self.followed, msg.step)
         self.followed[msg.step] = state_array(msg)
+        _forget_far_behind(self.followed, msg.step)
         if msg.step in self.own and msg.step > self.answered:
             self._answer(msg.step)
 
@@ -551,6 +561,8 @@ class PolicyNode(Node):
         _forget_after(self.own_plans, msg.step)
         self.plans[msg.step] = (msg.leader_plan_step, np.array(msg.leader_plan, dtype=float))
         self.own_plans[msg.step] = np.array(msg.own_plan, dtype=float)
+        _forget_far_behind(self.plans, msg.step)
+        _forget_far_behind(self.own_plans, msg.step)
         self._plan_seen = True
         # The command of step k - 1 is the one a follower waits for at step k.
         pending = [step for step in self.own if step > self.answered]
@@ -694,6 +706,9 @@ class PolicyNode(Node):
                     'heading, formation speed) until the inputs recover')
         elif self._degraded is not None:
             self.get_logger().info(f'{self.vessel_id} step {step}: inputs recovered')
+        if reason is not None:
+            self.safe_commands += 1
+            self.safe_reason = reason
         self._degraded = reason
         self._publish(step, stamp, accel, turn_rate, reason is not None, received,
                       own_plan[0] if own_plan else None)
@@ -721,6 +736,44 @@ class PolicyNode(Node):
         for store in (self.own, self.followed, self.plans, self.own_plans):
             for old in [s for s in store if s < step - 1]:
                 del store[old]
+
+    def diagnostic_statuses(self, change, _seconds):
+        """``/diagnostics``: the vessel, its role and followed vessel, its commands.
+
+        WARN while it sends safe commands, or sent any in the last second (the reason of
+        the last one); ERROR without a usable actor; WARN before it has an assignment.
+        """
+        assignment = self.assignment
+        role = ROLE_NAMES.get(assignment.role, '?') if assignment is not None else ''
+        # One Changes serves every node of a fleet host: the key names the node.
+        safe = change((diagnostics.node_label(self), 'safe'), self.safe_commands)
+        if self._controller_error:
+            level, message = diagnostics.ERROR, self._controller_error
+        elif self._degraded or safe:
+            level = diagnostics.WARN
+            message = (f'sending safe commands: {self._degraded}' if self._degraded else
+                       f'{safe} safe command(s) in the last second: {self.safe_reason}')
+        elif assignment is None:
+            level = diagnostics.WARN
+            message = f'no assignment yet (waiting for {ROSTER_TOPIC} or {JOIN_SERVICE})'
+        else:
+            level, message = diagnostics.OK, self._describe(assignment)
+        return [diagnostics.make_status(
+            self, 'policy', level, message, hardware_id=self.vessel_id or '', role=role,
+            follow=self.follow_id or '', controller=self.controller.kind,
+            commands_sent=self.commands_sent, safe_commands=self.safe_commands,
+            answered_step=self.answered, followed_samples_kept=len(self.followed))]
+
+
+def _forget_far_behind(store, step):
+    """Drop the entries of ``store`` (step -> data) :data:`_KEPT_AHEAD` or more before ``step``.
+
+    Answering prunes the stores to the steps it still needs; this bounds them while the node
+    answers nothing.
+    """
+    if len(store) > _KEPT_AHEAD:
+        for old in [s for s in store if s <= step - _KEPT_AHEAD]:
+            del store[old]
 
 
 def _forget_after(store, step):
