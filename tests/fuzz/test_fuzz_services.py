@@ -50,8 +50,7 @@ def reset(manager):
     """Give the manager the state it starts with (roster of its file, ids, no losses)."""
     start = load_formation(CASE2)
     manager.used_ids = set(start.ids)
-    manager.lost = set()
-    manager.leader_lost = False
+    manager.gone = {}
     manager.latest = {}
     manager._apply(start, 'reset')
 

@@ -3,6 +3,7 @@
 import signal
 
 from graph_harness import call
+from graph_harness import have_models
 from graph_harness import set_parameter
 import pytest
 
@@ -54,10 +55,15 @@ def level(status):
 
 def test_every_node_reports_and_a_lost_follower_shows_as_error_and_its_followers_warn(
         launch, watch, processes, ros_harness, tmp_path):
-    # arrow7: usv1 leads usv3 (left) and usv5 (right) and its own leader has usv2 on the
-    # other side, so when usv1 is lost its followers cannot be re-attached and keep sending
-    # safe commands: their WARN lasts, whatever the lockstep pace.
-    graph = launch('arrow7', FAR_GOAL, sim_params={'max_steps': 100000, 'lost_after': 3})
+    # arrow7: usv1 leads usv3 (left) and usv5 (right). Killed, usv1 is lost after 3 samples
+    # of 1 s (the lockstep timeout below); the simulator goes on publishing its state until
+    # then, but its plans stop, so its followers (the DDPG actors observe the plans) send
+    # safe commands until the manager re-attaches them (usv3 to usv0's free left side, usv5
+    # behind usv3): the readings of those seconds show them WARN.
+    if not have_models():
+        pytest.skip('the trained actors (models/*.pt) are not present')
+    graph = launch('arrow7', FAR_GOAL, controller='ddpg',
+                   sim_params={'max_steps': 100000, 'lost_after': 3})
     ids = graph.formation.ids
     watcher = watch(ids)
     diagnostics = Diagnostics(watcher.node)
@@ -68,7 +74,7 @@ def test_every_node_reports_and_a_lost_follower_shows_as_error_and_its_followers
     graph.start_policies(IN_PROCESSES)
     graph.policies['fleet'] = processes.start(
         ['ros2', 'run', 'usv_policy', 'fleet', '--ros-args', '-p',
-         f'vessel_ids:=[{",".join(IN_FLEET)}]', '-p', 'controller:=classical'])
+         f'vessel_ids:=[{",".join(IN_FLEET)}]', '-p', 'controller:=ddpg'])
     watcher.spin_until(lambda: watcher.step >= 30, graph)
 
     # Two reports of every status after that: the second covers a whole second of running.
@@ -114,14 +120,25 @@ def test_every_node_reports_and_a_lost_follower_shows_as_error_and_its_followers
               'usv5/follower: policy': 'WARN', 'simulator: usv3': 'WARN',
               'formation_manager: roster': 'WARN'}
     # The roster is WARN since usv6 left the formation; it names usv1 once that is lost.
-    watcher.spin_until(lambda: all(level(diagnostics.newest(mark, name)) == want
-                                   for name, want in wanted.items())
-                       and 'usv1' in diagnostics.newest(mark, 'formation_manager: roster').message,
-                       graph)
-    assert 'lost' in diagnostics.newest(mark, 'simulator: usv1').message
+
+    def seen(name, want, text=''):
+        return any(level(status) == want and text in status.message
+                   for status in diagnostics.since(mark).get(name, []))
+
+    def not_seen():
+        return ([f'{name} {want}' for name, want in wanted.items() if not seen(name, want)]
+                + ([] if seen('formation_manager: roster', 'WARN', 'usv1')
+                   else ['formation_manager: roster WARN naming usv1']))
+
+    try:
+        watcher.spin_until(lambda: not not_seen(), graph)
+    except AssertionError as error:
+        raise AssertionError(f'not seen: {not_seen()}; seen: {diagnostics.since(mark)}\n'
+                             f'{error}') from None
+    assert seen('simulator: usv1', 'ERROR', 'lost')
     for vid in ('usv3', 'usv5'):
-        message = diagnostics.newest(mark, f'{vid}/follower: policy').message
-        assert 'safe command' in message and 'usv1' in message, message
+        assert seen(f'{vid}/follower: policy', 'WARN', 'safe command'), diagnostics.since(
+            mark)[f'{vid}/follower: policy']
     # Everyone else goes on as before.
     for name in ('usv0/leader: policy', 'usv2/follower: policy', 'usv4/follower: policy',
                  'simulator: run', 'recorder: bag'):

@@ -653,18 +653,18 @@ class ManagerNode(Node):
         return super().destroy_node()
 
     def diagnostic_statuses(self, _change, _seconds):
-        """``/diagnostics``: the roster; WARN with lost vessels, ERROR with the leader lost."""
+        """``/diagnostics``: the roster; WARN with vessels gone, ERROR with no leader left."""
         members = self._members()
-        lost = sorted(self.lost)
-        level = (diagnostics.ERROR if self.leader_lost else diagnostics.WARN if lost
+        gone = sorted(self.gone)
+        leaderless = self.formation is None and bool(self.used_ids)
+        level = (diagnostics.ERROR if leaderless else diagnostics.WARN if gone
                  else diagnostics.OK)
         message = (f'revision {self.revision}, {len(members)} members'
-                   + (f', lost: {lost}' if lost else '')
-                   + (' (the leader: nobody is promoted)' if self.leader_lost else ''))
+                   + (f', lost or left: {gone}' if gone else '')
+                   + (' (no leader left)' if leaderless else ''))
         return [diagnostics.make_status(
             self, 'roster', level, message, revision=self.revision, members=members,
-            lost=lost, leader_lost=self.leader_lost, alerts_sent=self.alerts_sent,
-            simulator_reports=self.simulator_reports)]
+            gone=gone, alerts_sent=self.alerts_sent, simulator_reports=self.simulator_reports)]
 
 
 def main(args=None):
