@@ -96,6 +96,15 @@ def test_in_realtime_a_killed_vessel_leaves_every_other_vessel_commanding(
         process.wait_for_line(r'sample period .* waits at most')
 
     kill_and_watch(watcher, graph, victim, followers)
+    if victim == 'usv0':
+        # Succession in realtime: the manager made the lowest-id first-rank follower the
+        # leader, and the simulator measures the goal distance from it.
+        from usv_formation_msgs.msg import FormationAssignment
+
+        assignments = watcher.assignments['usv1']
+        assert assignments and assignments[-1][1].role == FormationAssignment.ROLE_LEADER, (
+            assignments, graph.describe())
+        assert math.isfinite(watcher.sim_status.goal_distance), watcher.sim_status
     assert graph.alive(), graph.describe()
 
 
