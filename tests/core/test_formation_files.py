@@ -63,12 +63,13 @@ def test_case3_and_case4_tables():
     assert [(v.x, v.y) for v in case3.vessels[3:]] == [(250, 190), (220, 160), (280, 160)]
 
 
-def test_every_formation_file_is_an_evaluation_sets_or_a_recipes():
+def test_every_formation_file_is_an_evaluation_sets_a_recipes_or_a_benchmarks():
     with open(os.path.join(PARAMS, 'evaluation_sets.yaml'), encoding='utf-8') as stream:
         sets = yaml.safe_load(stream)['sets']
     used = {name for entry in sets.values() for name in entry['formations']}
-    # The training recipes name their formation files by path.
-    for path in glob.glob(os.path.join(PARAMS, '*.yaml')):
+    # The training recipes and the benchmarks name their formation files by path.
+    benchmarks = os.path.join(os.path.dirname(PARAMS), 'benchmarks', '*.py')
+    for path in glob.glob(os.path.join(PARAMS, '*.yaml')) + glob.glob(benchmarks):
         with open(path, encoding='utf-8') as stream:
             used |= set(re.findall(r'params/formations/(\w+)\.yaml', stream.read()))
     files = {os.path.basename(path)[:-len('.yaml')]
