@@ -72,6 +72,10 @@ def test_a_rogue_writer_is_refused_and_a_graph_without_vessels_ends(launch, watc
     rogue = None
     watcher.spin_until(lambda: watcher.step >= sent[-1] + 2, graph)
     before = watcher.step
+    # The rogue's refusals; the restarted node's first commands below may add a few of their
+    # own, refused until the simulator sees that the old writer has left.
+    rogue_refused = watcher.counters()['usv1'].rejected_writer
+    assert 1 <= rogue_refused <= len(sent), (watcher.counters()['usv1'], len(sent))
 
     # usv1's node restarts under its id: lockstep waits for it, and the simulator binds the
     # new node's writer once the old one has left the topic.
@@ -101,7 +105,7 @@ def test_a_rogue_writer_is_refused_and_a_graph_without_vessels_ends(launch, watc
     assert not any(c.active for c in counters.values()), counters
     # Each one missed a single sample (lost_after 1): the last before it was declared lost.
     assert [c.missing for c in counters.values()] == [1, 1, 1], counters
-    assert 1 <= counters['usv1'].rejected_writer <= len(sent), (counters['usv1'], len(sent))
+    assert counters['usv1'].rejected_writer >= rogue_refused, counters['usv1']
     assert [c.rejected_writer for vid, c in counters.items() if vid != 'usv1'] == [0, 0]
     for vid in ids:
         assert counters[vid].rejected_step == 0, counters[vid]
