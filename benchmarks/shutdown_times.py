@@ -53,8 +53,8 @@ def mission_run(signum, output):
         progress += line.startswith('[mission] step ')
         if progress >= 3 or time.monotonic() > deadline:
             break
-    # Only the runner: a terminal's Ctrl-C reaches its foreground group, and the runner
-    # starts every node in a session of its own.
+    # Only the runner: a terminal's Ctrl-C reaches its foreground process group, and the
+    # runner starts every node in a new process group (setsid).
     signalled = time.monotonic()
     process.send_signal(signum)
     last_line = signalled

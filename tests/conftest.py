@@ -247,6 +247,13 @@ def rclpy_context(domain_id):
         rclpy.try_shutdown(context=context)
 
 
+@pytest.fixture(scope='module')
+def module_ros_context(_session_ros_domain):
+    """Yield an rclpy Context on the run's ROS domain, shared by one test module's nodes."""
+    with rclpy_context(_session_ros_domain) as context:
+        yield context
+
+
 @pytest.fixture
 def ros_context(ros_domain):
     """Yield an rclpy Context on the test's ROS domain."""

@@ -49,21 +49,7 @@ settings.load_profile(os.environ.get('USV_FUZZ_PROFILE', 'ci'))
 
 
 @pytest.fixture(scope='module')
-def fuzz_context(_session_ros_domain):
-    """Yield an rclpy Context on the run's ROS domain, shared by one test module's nodes."""
-    import rclpy
-    from rclpy.context import Context
-
-    context = Context()
-    rclpy.init(args=[], context=context, domain_id=_session_ros_domain)
-    try:
-        yield context
-    finally:
-        rclpy.try_shutdown(context=context)
-
-
-@pytest.fixture(scope='module')
-def make_node(fuzz_context):
+def make_node(module_ros_context):
     """Return ``make(node_class, **parameters)``: a quiet node, destroyed after the module."""
     from rclpy.logging import LoggingSeverity
     from rclpy.parameter import Parameter
@@ -73,7 +59,7 @@ def make_node(fuzz_context):
     def make(node_class, namespace=None, **parameters):
         overrides = [Parameter(name, value=value) for name, value in parameters.items()]
         kwargs = {'namespace': namespace} if namespace else {}
-        node = node_class(context=fuzz_context, parameter_overrides=overrides, **kwargs)
+        node = node_class(context=module_ros_context, parameter_overrides=overrides, **kwargs)
         # Thousands of refusals are logged as warnings; errors still show.
         node.get_logger().set_level(LoggingSeverity.ERROR)
         nodes.append(node)
