@@ -533,12 +533,8 @@ def rendezvous_directories():
 def test_a_run_of_two_workers_resumes_exactly_and_stops_its_helper_on_ctrl_c(
         tmp_path, monkeypatch):
     before = rendezvous_directories()
+    # That two workers take one worker's gradient is test_two_workers_take_the_gradient_...
     assert tune(tmp_path, 'whole2', '--set', 'workers=2') == 0
-    assert tune(tmp_path, 'whole1') == 0
-    histories = [np.load(tmp_path / 'checkpoints' / name / 'history.npy')
-                 for name in ('whole1', 'whole2')]
-    # The first step's loss is the same batch's, before either run has moved.
-    assert histories[1][0, 0] == pytest.approx(histories[0][0, 0], rel=1e-5)
     assert tune_interrupted_at_the_third_iteration(tmp_path, monkeypatch, 'split2',
                                                    '--set', 'workers=2') == 130
     assert multiprocessing.active_children() == []

@@ -38,8 +38,8 @@ def start_recorder(processes, bag, storage, *params):
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize('storage,signum', [('mcap', signal.SIGINT), ('sqlite3', signal.SIGTERM),
-                                            ('sqlite3', signal.SIGINT), ('mcap', signal.SIGTERM)])
+# Each storage and each stop signal once: the flush on stop does not depend on which signal.
+@pytest.mark.parametrize('storage,signum', [('mcap', signal.SIGINT), ('sqlite3', signal.SIGTERM)])
 def test_recorder_keeps_every_message(processes, tmp_path, storage, signum):
     bag = tmp_path / 'bag'
     recorder = start_recorder(processes, bag, storage, '-p', 'all:=true',
@@ -137,10 +137,12 @@ def test_recorder_logs_each_change_of_its_matched_publishers(processes, tmp_path
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
 def test_recorder_keeps_every_message_of_a_graph_run(processes, ros_harness, ros_domain,
-                                                     tmp_path, storage):
-    """An independent reliable subscriber's messages of a whole lockstep run are all recorded."""
+                                                     tmp_path):
+    """An independent reliable subscriber's messages of a whole lockstep run are all recorded.
+
+    With the mission's default storage (mcap); test_recorder_keeps_every_message covers both.
+    """
     from rclpy.qos import HistoryPolicy
     from rclpy.qos import QoSProfile
     from rclpy.qos import ReliabilityPolicy
@@ -160,7 +162,7 @@ def test_recorder_keeps_every_message_of_a_graph_run(processes, ros_harness, ros
                                      qos, raw=True)
     runner = processes.start(['ros2', 'run', 'usv_tools', 'mission', '--formation',
                               'params/formations/case1.yaml', '--goal', '50,450',
-                              '--controller', 'classical', '--storage', storage,
+                              '--controller', 'classical',
                               '--output', tmp_path / 'run', '--domain-id', ros_domain])
     ros_harness.spin_until(lambda: runner.returncode is not None, timeout=170)
     assert runner.wait() == 0, runner.describe()
