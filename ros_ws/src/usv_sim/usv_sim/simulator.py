@@ -40,7 +40,6 @@ from geometry_msgs.msg import PointStamped
 import numpy as np
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
 from std_msgs.msg import String
@@ -62,9 +61,11 @@ from usv_formation_msgs.msg import VesselState
 from usv_formation_msgs.srv import RemoveVessel
 from usv_formation_msgs.srv import SpawnVessel
 from usv_graph import diagnostics
+from usv_graph.conversions import read_command
 from usv_graph.conversions import ROLE_NAMES
 from usv_graph.conversions import sim_time
 from usv_graph.conversions import state_message
+from usv_graph.conversions import StateEncoder
 from usv_graph.node_runner import declare_executor
 from usv_graph.node_runner import run_node
 from usv_graph.node_runner import steady_timer
@@ -153,6 +154,7 @@ class _Vessel:
         self.published_at = None
         self.streak = 0
         self.counters = VesselCounters(id=vessel_id, active=True)
+        self.encoder = StateEncoder(vessel_id)
         self.publisher = None
         self.reader = None
 
@@ -221,6 +223,9 @@ class SimulatorNode(Node):
         self.done = False
         self.reason = ''
         self.vessels = {}
+        # Ids of the active vessels without a command for the current step: a command
+        # completes the step when it empties the set, without a pass over every vessel.
+        self._unanswered = set()
         self.roster = {}
         self.latencies = LatencyHistogram()
         self._missing_logged = frozenset()
@@ -298,12 +303,14 @@ class SimulatorNode(Node):
             self, VesselCommand, command_topic(vessel_id), COMMAND_READER_QOS,
             lambda gid, data, v=vessel: self._on_command(v, gid, data))
         self.vessels[vessel_id] = vessel
+        self._unanswered.add(vessel_id)
         return vessel
 
     def _deactivate(self, vessel, why):
         vessel.active = False
         vessel.counters.active = False
         vessel.pending = None
+        self._unanswered.discard(vessel.id)
         vessel.reader.destroy()
         vessel.reader = None
         self.get_logger().warning(f'vessel {vessel.id} {why}; it is no longer simulated')
@@ -424,8 +431,8 @@ class SimulatorNode(Node):
             self._refuse_writer(vessel, writer)
             return
         try:
-            msg = deserialize_message(data, VesselCommand)
-        except (RuntimeError, ValueError) as error:
+            msg = read_command(data)
+        except ValueError as error:
             # Not seen from a writer of the same type; a broken one must not end the node.
             self.get_logger().warning(f'command of {vessel.id} refused: malformed ({error})',
                                       throttle_duration_sec=1.0)
@@ -456,6 +463,7 @@ class SimulatorNode(Node):
         if vessel.synced and vessel.published_at is not None:
             self.latencies.add((time.monotonic() - vessel.published_at) * 1e3)
         vessel.pending = (msg.acceleration, msg.turn_rate, msg.safe_fallback)
+        self._unanswered.discard(vessel_id)
         vessel.accepted = answer
         vessel.synced = True
         if vessel.writer is None:
@@ -505,9 +513,8 @@ class SimulatorNode(Node):
                                       'so far')
 
     def _maybe_advance(self):
-        active = self._active()
-        if (self.mode == 'lockstep' and not self.done and not self.held and active
-                and all(v.pending is not None for v in active)):
+        if (self.mode == 'lockstep' and not self.done and not self.held
+                and not self._unanswered and self._active()):
             self._advance()
 
     def _on_tick(self):
@@ -602,6 +609,7 @@ class SimulatorNode(Node):
             if vessel.streak >= self.params.values['lost_after']:
                 self._deactivate(vessel, f'sent no command for {vessel.streak} samples '
                                  '(lost)')
+        self._unanswered = {v.id for v in self._active()}
         distance = self._goal_distance()
         if distance <= self.params.values['goal_tolerance']:
             self._finish('goal')
@@ -632,8 +640,8 @@ class SimulatorNode(Node):
         # A republished state keeps its first publication time for the latency figure.
         if not resend:
             vessel.published_at = time.monotonic()
-        vessel.publisher.publish(state_message(vessel.id, self.step, vessel.state,
-                                               self.limits.sample_time))
+        vessel.publisher.publish(vessel.encoder.encode(self.step, vessel.state,
+                                                       self.limits.sample_time))
 
     def _publish_step(self, resend=False):
         stamp = sim_time(self.step, self.limits.sample_time)
