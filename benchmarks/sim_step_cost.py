@@ -46,9 +46,12 @@ from bench_graph import tree_formation  # noqa: E402
 
 FIRST_STEP = 20
 _SIMULATOR = 'from usv_sim.simulator import main\nmain()\n'
+# run_node ends the process at once (os._exit); the profile is of its spin_nodes.
 _PROFILED_SIMULATOR = (
-    'import cProfile, os, sys, time\nfrom usv_sim.simulator import main\n'
-    'profiler = cProfile.Profile(time.thread_time)\nprofiler.runcall(main)\n'
+    'import cProfile, os, time\nfrom usv_graph.node_runner import spin_nodes\n'
+    'from usv_sim.simulator import SimulatorNode\n'
+    'profiler = cProfile.Profile(time.thread_time)\n'
+    'profiler.runcall(spin_nodes, SimulatorNode)\n'
     "profiler.dump_stats(os.environ['SIM_STEP_PROFILE'])\n")
 
 
@@ -103,11 +106,25 @@ class Feeder:
         publisher.publish(command[:offset] + data[offset:offset + 4] + command[offset + 4:])
 
 
-def thread_cpu_seconds(pid, tid):
-    """User plus system CPU time of one thread of a process so far, in seconds."""
-    with open(f'/proc/{pid}/task/{tid}/stat', encoding='ascii') as stream:
-        fields = stream.read().rpartition(')')[2].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+def thread_cpu_seconds(pid):
+    """CPU seconds so far of a process's threads: ``{'main': s, 'python': s, 'dds.*': s}``.
+
+    ``main`` is the main (executor) thread, ``python`` the process's other Python threads
+    (the command readers' wakers), the others Fast DDS's threads by name.
+    """
+    seconds = {}
+    for tid in os.listdir(f'/proc/{pid}/task'):
+        try:
+            with open(f'/proc/{pid}/task/{tid}/stat', encoding='ascii') as stream:
+                head, _, tail = stream.read().rpartition(')')
+        except OSError:  # the thread ended
+            continue
+        fields = tail.split()
+        name = 'main' if int(tid) == pid else head.partition('(')[2]
+        name = name.rstrip('0123456789.').replace('.shm', '.shm.*').replace('.ev', '.ev.*')
+        seconds[name] = seconds.get(name, 0.0) + (
+            int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    return seconds
 
 
 def wait_for(predicate, timeout, sim):
@@ -167,10 +184,10 @@ def measure(checkout, size, steps, profile=None):
         wait_for(lambda: probe.status is not None and probe.status.step >= FIRST_STEP,
                  120.0, sim)
         first, start_wall = probe.status.step, time.monotonic()
-        start = cpu_seconds(sim.pid), thread_cpu_seconds(sim.pid, sim.pid)
+        start = cpu_seconds(sim.pid), thread_cpu_seconds(sim.pid)
         wait_for(lambda: probe.status.done, 600.0, sim)
         wall = time.monotonic() - start_wall
-        end = cpu_seconds(sim.pid), thread_cpu_seconds(sim.pid, sim.pid)
+        end = cpu_seconds(sim.pid), thread_cpu_seconds(sim.pid)
         status = probe.status
     finally:
         run.stop()
@@ -180,7 +197,9 @@ def measure(checkout, size, steps, profile=None):
         raise RuntimeError(f'{checkout}: {count} steps measured, missing '
                            f'{[c.missing for c in status.vessels]}; see {sim.log}')
     return {'ms_per_step': round(1e3 * (end[0] - start[0]) / count, 3),
-            'main_thread_ms_per_step': round(1e3 * (end[1] - start[1]) / count, 3),
+            'threads_ms_per_step': {
+                name: round(1e3 * (seconds - start[1].get(name, 0.0)) / count, 3)
+                for name, seconds in sorted(end[1].items())},
             'steps_per_s': round(count / wall, 1)}
 
 
@@ -214,7 +233,11 @@ def main():
             entry = {'vessels': size}
             for name, results in runs.items():
                 entry[name] = {key: statistics.median(r[key] for r in results)
-                               for key in results[0]}
+                               for key in ('ms_per_step', 'steps_per_s')}
+                entry[name]['threads_ms_per_step'] = {
+                    thread: statistics.median(r['threads_ms_per_step'].get(thread, 0.0)
+                                              for r in results)
+                    for thread in results[0]['threads_ms_per_step']}
                 entry[name]['ms_per_step_runs'] = [r['ms_per_step'] for r in results]
             if 'old' in entry:
                 entry['ratio_old_to_new'] = round(

@@ -78,6 +78,50 @@ class StateEncoder:
                                  self._id, step, x, y, speed, heading)
 
 
+def status_bytes(msg):
+    """Return the CDR bytes of a SimStatus, as ``serialize_message`` (padding zeroed).
+
+    The simulator publishes one per step with the counters of every vessel, which rclpy would
+    convert field by field in C through Python attribute look-ups.
+    """
+    writer = _CdrWriter()
+    writer.header(msg.header)
+    writer.pack('I', 4, msg.step)
+    writer.string(msg.mode)
+    writer.pack('?', 1, msg.done)
+    writer.string(msg.reason)
+    writer.pack('d', 8, msg.goal_distance)
+    writer.pack('I', 4, len(msg.vessels))
+    for counters in msg.vessels:
+        writer.string(counters.id)
+        writer.pack('?', 1, counters.active)
+        writer.pack('6I', 4, counters.commands, counters.missing, counters.rejected_step,
+                    counters.rejected_nonfinite, counters.rejected_writer,
+                    counters.safe_fallback)
+    writer.pack('3d', 8, msg.latency_p50_ms, msg.latency_p99_ms, msg.latency_max_ms)
+    return bytes(writer.data)
+
+
+class _CdrWriter:
+    """Little-endian XCDR1 in a bytearray: each value aligned to its size from the body."""
+
+    def __init__(self):
+        self.data = bytearray(_CDR_LE)
+
+    def pack(self, layout, alignment, *values):
+        self.data += bytes(-(len(self.data) - len(_CDR_LE)) % alignment)
+        self.data += struct.pack('<' + layout, *values)
+
+    def string(self, text):
+        encoded = text.encode() + b'\x00'
+        self.pack('I', 4, len(encoded))
+        self.data += encoded
+
+    def header(self, header):
+        self.pack('iI', 4, header.stamp.sec, header.stamp.nanosec)
+        self.string(header.frame_id)
+
+
 def read_command(data):
     """Return the :data:`CommandFields` of a serialized VesselCommand (CDR bytes).
 

@@ -105,6 +105,9 @@ class WriterAwareReader:
                                                   _INITIAL_CAPACITY, ctypes.byref(allocator)):
             raise MemoryError(f'no buffer for the samples of {topic}')
         self._info = _MessageInfo()
+        # Made once: a take per sample would otherwise build these ctypes objects each time.
+        self._take_args = (ctypes.byref(self._buffer), ctypes.byref(self._info), None)
+        self._gid = self._info.publisher_gid.data
         self._drain_pending = False
         self.topic = topic
         self._wakeup = os.eventfd(0, os.EFD_CLOEXEC)
@@ -146,11 +149,11 @@ class WriterAwareReader:
     def take(self, limit):
         """Take up to ``limit`` waiting samples, hand each to the handler; return the count."""
         taken = 0
+        take = self._rcl.rcl_take_serialized_message
+        buffer = self._buffer
         while self._subscription is not None and taken < limit:
             with self._subscription:
-                ret = self._rcl.rcl_take_serialized_message(
-                    self._subscription.pointer, ctypes.byref(self._buffer),
-                    ctypes.byref(self._info), None)
+                ret = take(self._subscription.pointer, *self._take_args)
             if ret == _RET_TAKE_FAILED:
                 break
             if ret != _RET_OK:
@@ -159,8 +162,8 @@ class WriterAwareReader:
                     throttle_duration_sec=1.0)
                 break
             taken += 1
-            data = ctypes.string_at(self._buffer.buffer, self._buffer.buffer_length)
-            self._handler(bytes(self._info.publisher_gid.data), data)
+            data = ctypes.string_at(buffer.buffer, buffer.buffer_length)
+            self._handler(bytes(self._gid), data)
         return taken
 
     def destroy(self):

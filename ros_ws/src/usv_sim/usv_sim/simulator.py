@@ -66,6 +66,7 @@ from usv_graph.conversions import ROLE_NAMES
 from usv_graph.conversions import sim_time
 from usv_graph.conversions import state_message
 from usv_graph.conversions import StateEncoder
+from usv_graph.conversions import status_bytes
 from usv_graph.node_runner import declare_executor
 from usv_graph.node_runner import run_node
 from usv_graph.node_runner import steady_timer
@@ -650,7 +651,7 @@ class SimulatorNode(Node):
         self._clock_pub.publish(Clock(clock=stamp))
         now = time.monotonic()
         if not resend:
-            self._status_pub.publish(self.status())
+            self._status_pub.publish(status_bytes(self.status()))
             self._step_started = now
         self._last_publish = now
 
