@@ -178,15 +178,17 @@ def test_the_leader_planner_rolls_one_step_per_sample_and_equals_a_full_roll():
     leader = np.array([[250.0, 250.0, 5.0, math.pi / 2.0]])
     goal = (450.0, 50.0)
     for k in range(30):
+        # A deeper formation from step 10 on: the whole longer plan is rolled.
+        length = horizon if k < 10 else horizon + 3
         if k == 20:
             goal = (50.0, 450.0)    # a new goal: the whole plan is rolled again
         if k == 25:
             leader = leader + [[0.5, 0.0, 0.0, 0.0]]    # off the predicted path: the same
         del calls[:]
-        plan = planner.plan(law_to(goal), leader[0], goal)
-        assert len(calls) == (horizon if k in (0, 20, 25) else 1), k
+        plan = planner.plan(law_to(goal), leader[0], goal, None if k < 10 else length)
+        assert len(calls) == (length if k in (0, 10, 20, 25) else 1), k
         assert plan.tolist() == mdp.leader_plan(law_to(goal), leader[0], limits,
-                                                horizon).tolist(), k
+                                                length).tolist(), k
         leader = kinematics.step(leader, np.zeros(1), plan[:1], bounds, limits.sample_time)
 
 

@@ -264,6 +264,11 @@ class Formation:
         """Array ``(N, 4)`` of the initial ``[x, y, speed, heading]``."""
         return np.array([[v.x, v.y, v.speed, v.heading] for v in self.vessels], dtype=float)
 
+    @property
+    def depth(self):
+        """Follow links from the deepest follower up to the leader (0: the leader alone)."""
+        return follow_depth({vessel.id: vessel.follow for vessel in self.vessels})
+
     def topology(self):
         """Return the :class:`Topology` of this formation."""
         index = {vessel.id: i for i, vessel in enumerate(self.vessels)}
@@ -415,6 +420,42 @@ class Formation:
         if self.succession:
             mapping['succession'] = list(self.succession)
         return mapping
+
+
+def follow_depth(follows):
+    """Return the most follow links from a vessel up to the leader.
+
+    ``follows`` maps every vessel id to the id it follows (the leader: ``None`` or empty).
+    A link to an id that is not in ``follows`` ends the count there, and a cycle counts each
+    of its vessels once, so that a malformed roster still gives a finite depth.
+    """
+    depth = 0
+    for vessel_id in follows:
+        links, seen, ahead = 0, {vessel_id}, follows[vessel_id]
+        while ahead and ahead not in seen:
+            links += 1
+            seen.add(ahead)
+            ahead = follows.get(ahead)
+        depth = max(depth, links)
+    return depth
+
+
+def chain_formation(name, depth, roles, distance, angle, start=(250.0, 250.0),
+                    heading=math.pi / 2.0, speed=DEFAULT_SPEED):
+    """Return a chain: a leader and ``depth`` followers, each following the one before.
+
+    ``roles(rank) -> 'left' or 'right'`` gives the side of the follower at ``rank`` (1 the
+    first); every follower is at ``distance`` (m) and ``angle`` (rad) and starts in its slot,
+    every vessel at ``heading`` (rad) and ``speed`` (m/s), the leader at ``start``.
+    """
+    x, y = start
+    vessels = [VesselSpec('usv0', LEADER, float(x), float(y), heading, speed)]
+    for rank in range(1, depth + 1):
+        role = roles(rank)
+        x, y = slot_position(x, y, heading, SIDE_OF_ROLE[role], distance, angle)
+        vessels.append(VesselSpec(f'usv{rank}', role, float(x), float(y), heading, speed,
+                                  follow=f'usv{rank - 1}', distance=distance, angle=angle))
+    return make_formation(name, vessels)
 
 
 def reattached(vessels, movers, target, source):

@@ -31,9 +31,11 @@ from usv_formation.kinematics import (action_bounds, HEADING, SPEED, step,
 
 # Samples of the leader's (and the followed vessel's) coming turn commands observed.
 PLAN_HORIZON = 10
-# Entries the leader sends beyond PLAN_HORIZON: a follower up to this many ranks behind it
-# takes the window of its step from the plan that came with the previous step's commands
-# (:func:`plan_window`), so that no rank waits for the rank ahead to answer first.
+# The plan travels down the ranks one step per rank: a follower takes the window of its step
+# from the plan that came with the previous step's command of the vessel it follows
+# (:func:`relay_plan`), so that no rank waits for the rank ahead to answer first. So rank r
+# uses the leader's plan of r steps before, and a formation ``depth`` ranks deep needs
+# :func:`plan_length` entries. The depth a leader plans for until it knows its formation's:
 PLAN_RELAY = 10
 # :func:`ease_out_of_turn` eases the leader's turns only farther from its goal than this
 # many times the distance it covers in its ease-out time: eased everywhere at 24 s, a leader
@@ -320,6 +322,11 @@ def roll_leader(turn_rate_of, leader_state, limits, samples):
     return turns, states
 
 
+def plan_length(depth):
+    """Leader plan entries that give every rank of a formation ``depth`` ranks deep a window."""
+    return PLAN_HORIZON + max(int(depth), 1)
+
+
 class LeaderPlanner:
     """:func:`leader_plan` sample after sample, rolling only the one new step where it can.
 
@@ -327,8 +334,8 @@ class LeaderPlanner:
     it always is: eq. (1) is deterministic) and its law is the same (``key``, e.g. the goal
     as a tuple), this sample's plan is the previous one shifted by one plus one step rolled
     at its end: bit for bit what a full roll gives, for one call of the law instead of
-    ``horizon``. Otherwise (a real vessel off its predicted path, a new goal) it rolls the
-    whole plan.
+    ``horizon``. Otherwise (a real vessel off its predicted path, a new goal, another
+    ``horizon``) it rolls the whole plan.
     """
 
     def __init__(self, limits, horizon=PLAN_HORIZON):
@@ -336,17 +343,21 @@ class LeaderPlanner:
         self.horizon = horizon
         self._key = self._turns = self._states = None
 
-    def plan(self, turn_rate_of, leader_state, key):
-        """Return :func:`leader_plan` ``(turn_rate_of, leader_state, limits, horizon)``."""
+    def plan(self, turn_rate_of, leader_state, key, horizon=None):
+        """Return :func:`leader_plan` ``(turn_rate_of, leader_state, limits, horizon)``.
+
+        ``horizon`` ``None``: the planner's.
+        """
         leader_state = np.asarray(leader_state, dtype=float)
-        if (self._states is not None and key == self._key
+        horizon = self.horizon if horizon is None else horizon
+        if (self._states is not None and key == self._key and len(self._turns) == horizon
                 and np.array_equal(self._states[1], leader_state)):
             turn, states = roll_leader(turn_rate_of, self._states[-1], self.limits, 1)
             self._turns = np.concatenate([self._turns[1:], turn])
             self._states = np.concatenate([self._states[1:], states[1:]])
         else:
             self._turns, self._states = roll_leader(turn_rate_of, leader_state, self.limits,
-                                                    self.horizon)
+                                                    horizon)
         self._key = key
         return self._turns.copy()
 
@@ -373,6 +384,22 @@ def plan_window(plan, origin, step, horizon=PLAN_HORIZON):
     if missing:
         window = np.concatenate([window, np.repeat(plan[..., -1:], missing, axis=-1)], -1)
     return window, missing
+
+
+def relay_plan(plan, origin, step, horizon=PLAN_HORIZON):
+    """Return ``(forward, window, missing)``: what a follower at ``step`` takes and sends on.
+
+    ``plan`` holds the leader's commands from step ``origin`` on, as the followed vessel's
+    command carried it; ``window`` and ``missing`` are :func:`plan_window`'s. ``forward`` is
+    the ``(origin, entries)`` this follower's command of ``step`` carries for the ranks behind:
+    the plan from ``step`` on (no rank behind uses an earlier entry), so that a plan shrinks
+    by one entry per rank it travels; but never fewer than its last ``horizon`` entries, so
+    that a rank behind a plan too short for it is told how many entries it lacks.
+    """
+    window, missing = plan_window(plan, origin, step, horizon)
+    plan = np.asarray(plan, dtype=float)
+    start = min(step - origin, plan.shape[-1] - horizon)
+    return (origin + start, plan[..., start:]), window, missing
 
 
 def follower_reward(distance_error, angle_error, distance_req, weight_distance=1.0,

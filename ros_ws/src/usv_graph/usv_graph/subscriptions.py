@@ -1,9 +1,11 @@
-"""Readers shared by the nodes of one process: vessel states and the simulator's sample period."""
+"""Readers shared by the nodes of one process: vessel states, the sample period, the roster."""
 
 from std_msgs.msg import Float64
+from usv_formation_msgs.msg import FormationRoster
 from usv_formation_msgs.msg import VesselState
 from usv_graph.qos import LATCHED_QOS
 from usv_graph.qos import STATE_QOS
+from usv_graph.topics import ROSTER_TOPIC
 from usv_graph.topics import SAMPLE_PERIOD_TOPIC
 from usv_graph.topics import state_topic
 
@@ -32,6 +34,10 @@ class SharedSubscriptions:
         """Call ``callback(seconds)`` with each ``/sim/sample_period``; return the unsubscriber."""
         return self._subscribe(Float64, SAMPLE_PERIOD_TOPIC, LATCHED_QOS,
                                lambda msg: callback(msg.data))
+
+    def roster(self, callback):
+        """Call ``callback(msg)`` with each latched roster; return the unsubscriber."""
+        return self._subscribe(FormationRoster, ROSTER_TOPIC, LATCHED_QOS, callback)
 
     def _subscribe(self, msg_type, topic, qos, callback):
         if topic not in self._readers:

@@ -14,14 +14,16 @@ roster, the node takes that slot; otherwise it asks ``/formation/join`` (``follo
 code 1 and the manager's reason when refused.
 
 Leader plan: every leader command of step ``k`` carries the leader's turn commands for
-steps ``k`` to ``k + mdp.PLAN_HORIZON + mdp.PLAN_RELAY - 1`` (``leader_plan``, its law rolled
-forward with eq. (1), stamped ``leader_plan_step = k``). A follower whose models observe the
-plan (layout ``'relative_plan'``) also subscribes to the command topic of the vessel it
-follows and takes the ``PLAN_HORIZON`` entries for step ``k`` (``mdp.plan_window``) from the
-plan that came with that vessel's command of step ``k - 1`` (of step ``k`` at the first
-step), which it forwards in its own command: each node still hears only itself and the
-vessel it follows, and no rank waits for the one ahead. While the leader's goal stays the
-same the plan is exact whatever its age, so this changes no command; for the first
+steps ``k`` on (``leader_plan``, its law rolled forward with eq. (1), stamped
+``leader_plan_step = k``), ``mdp.plan_length`` of the formation's depth of them (from the
+latched roster, which the leader reads; ``mdp.PLAN_RELAY`` ranks until it has one). A
+follower whose models observe the plan (layout ``'relative_plan'``) also subscribes to the
+command topic of the vessel it follows and takes the ``PLAN_HORIZON`` entries for step
+``k`` from the plan that came with that vessel's command of step ``k - 1`` (of step ``k``
+at the first step), and forwards that plan from step ``k`` on in its own command
+(``mdp.relay_plan``): each node still hears only itself and the vessel it follows, no rank
+waits for the one ahead, and a plan loses one entry per rank. While the leader's goal stays
+the same the plan is exact whatever its age, so this changes no command; for the first
 ``rank`` steps after a new goal the ranks behind see the old goal's plan. Until the first
 plan comes (the followed vessel's node may start later), a node that has sent no command
 yet waits without falling back, as a vessel that has not joined yet.
@@ -62,6 +64,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
 from usv_formation import classical, mdp
+from usv_formation.formation import follow_depth
 from usv_formation.formation import LEADER
 from usv_formation.formation import SIDE_OF_ROLE
 from usv_formation_msgs.msg import FormationAssignment
@@ -127,7 +130,7 @@ class VesselController:
         self.models_dir = models_dir
         self.limits = limits
         self.follower_layout = None
-        self._planner = mdp.LeaderPlanner(limits, mdp.PLAN_HORIZON + mdp.PLAN_RELAY)
+        self._planner = mdp.LeaderPlanner(limits, mdp.plan_length(mdp.PLAN_RELAY))
         # Leader plan entries the follower actor observes (0: none), and those of the
         # followed vessel's own plan.
         self.plan_horizon = self.followed_plan_horizon = 0
@@ -194,10 +197,11 @@ class VesselController:
             self.limits)
         return float(accel), float(turn_rate)
 
-    def leader_plan(self, own, goal):
+    def leader_plan(self, own, goal, length=None):
         """Return the leader's turn commands from this sample on (``mdp.LeaderPlanner``).
 
-        ``PLAN_HORIZON + PLAN_RELAY`` of them: the ranks behind take later windows of it.
+        ``length`` of them (``None``: ``mdp.plan_length(mdp.PLAN_RELAY)``): the ranks
+        behind take later windows of it.
         """
         if self.kind == 'ddpg':
             from usv_policy.rollout import leader_law
@@ -208,7 +212,7 @@ class VesselController:
 
             def turn_rate_of(state):
                 return classical.leader_action(state, goal_xy, self.limits)
-        return self._planner.plan(turn_rate_of, own, tuple(goal))
+        return self._planner.plan(turn_rate_of, own, tuple(goal), length)
 
     def safe_command(self, role, own):
         """Hold heading; accelerate towards the formation speed within the limits."""
@@ -315,6 +319,9 @@ class PolicyNode(Node):
         self._unsubscribe_followed = None
         self._plan_sub = None
         self._plan_seen = False
+        # A leader plans for the roster's depth, which it reads while it leads.
+        self.formation_depth = mdp.PLAN_RELAY
+        self._unsubscribe_roster = None
         self._assignment_sub = None
         self._join_requested = False
         self._waiting_for = None
@@ -389,6 +396,7 @@ class PolicyNode(Node):
         if self.vessel_id:
             for assignment in msg.assignments:
                 if assignment.id == self.vessel_id and not assignment_error(assignment):
+                    self._on_leader_roster(msg)
                     self._stop_waiting()
                     self._take(assignment, 'from the roster')
                     return
@@ -473,6 +481,12 @@ class PolicyNode(Node):
             self.get_logger().error(self._controller_error)
         # Before the subscriptions: a shared reader hands over its newest state at once.
         self.assignment = msg
+        if (role == LEADER) != (self._unsubscribe_roster is not None):
+            if role == LEADER:
+                self._unsubscribe_roster = self._shared.roster(self._on_leader_roster)
+            else:
+                self._unsubscribe_roster()
+                self._unsubscribe_roster = None
         follow = msg.follow if role != LEADER else None
         if follow != self.follow_id:
             if self._unsubscribe_followed is not None:
@@ -498,6 +512,9 @@ class PolicyNode(Node):
         pending = [step for step in self.own if step > self.answered]
         if pending:
             self._answer(max(pending))
+
+    def _on_leader_roster(self, msg):
+        self.formation_depth = follow_depth({a.id: a.follow for a in msg.assignments})
 
     def _take_goal(self, msg):
         """Keep the leader's goal: the assignment's, or the last finite one if it has none."""
@@ -587,8 +604,9 @@ class PolicyNode(Node):
     def _leader_plan(self, step, timed_out):
         """``(received, window, reason)`` for step ``step``; all ``None``: wait for it.
 
-        ``received`` is the ``(origin step, plan)`` this node forwards and ``window`` its
-        ``plan_horizon`` entries for ``step`` (``rollout.followed_plan``).
+        ``received`` is the ``(origin step, plan)`` this node forwards (the plan from
+        ``step`` on) and ``window`` its ``plan_horizon`` entries for ``step``
+        (``rollout.followed_plan``).
         """
         if timed_out and not self._plan_seen and not self.commands_sent:
             self.get_logger().info(
@@ -690,7 +708,8 @@ class PolicyNode(Node):
                 accel, turn_rate = self.controller.command(role, own, followed, previous, goal,
                                                            slot, plan, ahead, own_plan)
                 if role == LEADER:
-                    received = (step, self.controller.leader_plan(own, goal))
+                    received = (step, self.controller.leader_plan(
+                        own, goal, mdp.plan_length(self.formation_depth)))
             except (ValueError, RuntimeError) as error:
                 reason = f'controller failed: {error}'
         if reason is None and not (math.isfinite(accel) and math.isfinite(turn_rate)):

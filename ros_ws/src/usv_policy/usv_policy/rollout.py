@@ -67,19 +67,30 @@ def vessel_command(actor, role, own_state, followed_state=None, goal=None, slot=
 class DdpgController:
     """Every vessel of ``formation`` runs its role's actor (Section 4.4 copying rule).
 
-    Same interface as :class:`usv_formation.classical.ClassicalController`.
+    Same interface as :class:`usv_formation.classical.ClassicalController`. The leader plan
+    travels as in the node graph: the leader's command of a step carries
+    ``plan_length`` entries (default :func:`usv_formation.mdp.plan_length` of the
+    formation's depth, as the leader node sends them), and each follower takes its window
+    from the plan its followed vessel's command of the step before carried
+    (:func:`usv_formation.mdp.relay_plan`). ``plan_entries_missing`` counts the window
+    entries the plans lacked in the last run (held at the plan's last one).
     """
 
-    def __init__(self, formation, limits, models_dir, follower_layout):
+    def __init__(self, formation, limits, models_dir, follower_layout, plan_length=None):
         self.formation = formation
         self.limits = limits
         self.follower_layout = follower_layout
         self.plan_horizon = mdp.follower_layout(follower_layout).plan_horizon
         self.followed_plan_horizon = mdp.follower_layout(follower_layout).followed_plan_horizon
-        # Each follower's prediction of its own commands, made at the previous sample.
+        self.plan_length = plan_length or mdp.plan_length(formation.depth)
+        # Each follower's prediction of its own commands, and the plan each vessel's
+        # command carried, at the previous sample.
         self._own_plans = {}
+        self._sent = {}
+        self._step = 0
+        self.plan_entries_missing = 0
         self.actors = load_actors(models_dir, follower_layout, limits)
-        self._planner = mdp.LeaderPlanner(limits)
+        self._planner = mdp.LeaderPlanner(limits, self.plan_length)
         self._followed = [None if v.role == LEADER else formation.index(v.follow)
                           for v in formation.vessels]
 
@@ -87,25 +98,33 @@ class DdpgController:
         """``(accel, turn_rate)``, each ``(N,)``, from the states ``(N, 4)`` of this sample.
 
         ``previous`` is the states one sample earlier, ``None`` at the start, where the
-        followers' predictions of the last run are forgotten. Layouts that observe the
-        leader plan get it from the leader's actor rolled forward, as the leader node
+        followers' predictions and plans of the last run are forgotten. Layouts that observe
+        the leader plan get it from the leader's actor rolled forward, as the leader node
         publishes it.
         """
         count = len(self.formation.vessels)
         accel, turn_rate = np.zeros(count), np.zeros(count)
-        plan = None
-        if self.plan_horizon:
-            plan = self._planner.plan(leader_law(self.actors[LEADER], goal, self.limits),
-                                      state[0], tuple(goal))
         if previous is None:
-            self._own_plans = {}
-        own_plans = {}
+            self._own_plans, self._sent, self._step = {}, {}, 0
+            self.plan_entries_missing = 0
+        step = self._step
+        sent, own_plans = {}, {}
         for i, vessel in enumerate(self.formation.vessels):
             m = self._followed[i]
             followed = None if m is None else state[m]
-            ahead, own = None, None
+            plan, ahead, own = None, None, None
+            if self.plan_horizon and m is None:
+                sent[i] = (step, self._planner.plan(leader_law(self.actors[LEADER], goal,
+                                                               self.limits),
+                                                    state[0], tuple(goal)))
+            elif self.plan_horizon:
+                # The command of the step before; at the first step, that of this step.
+                origin, entries = self._sent.get(m) or sent[m]
+                sent[i], plan, missing = mdp.relay_plan(entries, origin, step,
+                                                        self.plan_horizon)
+                self.plan_entries_missing += missing
             if m is not None and self.followed_plan_horizon:
-                ahead = self.followed_own_plan(m, plan)
+                ahead = self._own_plans.get(m, plan[:self.followed_plan_horizon])
                 own = []
             accel[i], turn_rate[i] = vessel_command(
                 self.actors[vessel.role], vessel.role, state[i], followed, goal,
@@ -113,16 +132,8 @@ class DdpgController:
                 ahead, own)
             if own:
                 own_plans[i] = own[0]
-        self._own_plans = own_plans
+        self._own_plans, self._sent, self._step = own_plans, sent, step + 1
         return accel, turn_rate
-
-    def followed_own_plan(self, followed, leader_plan):
-        """Return the coming turn commands of vessel ``followed`` that its follower observes.
-
-        At this sample: behind the leader its plan (``leader_plan``); behind a follower that
-        one's prediction of the previous sample, the leader's plan standing in at the first.
-        """
-        return self._own_plans.get(followed, leader_plan[:self.followed_plan_horizon])
 
 
 def leader_law(actor, goal, limits):
@@ -142,8 +153,8 @@ def followed_plan(plans, step, horizon, stale_after, older=False):
     newest earlier one, if at most ``stale_after`` steps older than ``step - 1``.
 
     Returns:
-        ``(received, window)``: the ``(origin, entries)`` to forward and the ``horizon``
-        entries for ``step`` (:func:`usv_formation.mdp.plan_window`); ``(None, None)`` while
+        ``(forward, window)``: the ``(origin, entries)`` to forward and the ``horizon``
+        entries for ``step`` (:func:`usv_formation.mdp.relay_plan`); ``(None, None)`` while
         there is no command to use yet.
 
     Raises:
@@ -161,17 +172,17 @@ def followed_plan(plans, step, horizon, stale_after, older=False):
     origin, entries = received
     hint = ' (does its node run a plan model?)' if len(entries) < horizon else ''
     try:
-        window, missing = mdp.plan_window(entries, origin, step, horizon)
+        forward, window, missing = mdp.relay_plan(entries, origin, step, horizon)
     except ValueError as error:
         raise ValueError(f'{error}{hint}') from None
     if not np.isfinite(window).all():
         raise ValueError('not finite')
     if missing > stale_after:
         raise ValueError(
-            f'made at step {origin}, it lacks {missing} of the {horizon} entries for step '
-            f'{step}, more than stale_after (is this vessel more than {mdp.PLAN_RELAY} ranks '
-            'behind the leader?)')
-    return received, window
+            f'from step {origin} on, it lacks {missing} of the {horizon} entries for step '
+            f'{step}, more than stale_after (does the leader know how deep the formation '
+            'is?)')
+    return forward, window
 
 
 def followed_own_plan(own_plans, step, horizon, stale_after, older=False):
