@@ -80,6 +80,10 @@ def rank_figures(formation, runs, trajectories):
             'distance_error_m_goals': [min(distance), max(distance)],
             'angle_error_deg': float(np.mean(angle)),
             'angle_error_deg_goals': [min(angle), max(angle)],
+            'whole_run_distance_error_m': float(np.mean([np.abs(d[:, column]).mean()
+                                                         for d, _ in errors])),
+            'whole_run_angle_error_deg': float(np.mean([np.degrees(np.abs(a[:, column])).mean()
+                                                        for _, a in errors])),
             'peak_distance_error_m': max(float(np.abs(d[:, column]).max()) for d, _ in errors),
             'peak_angle_error_deg': max(float(np.degrees(np.abs(a[:, column])).max())
                                         for _, a in errors),
@@ -103,6 +107,12 @@ def fly(formation, goals, controller, models, steps, limits, plan_length):
     return runs, trajectories
 
 
+def ratios(last, second, key):
+    """``{'distance', 'angle'}``: the last rank's figure ``key`` over rank 2's."""
+    return {name: last[key.format(unit)] / second[key.format(unit)]
+            for name, unit in (('distance', 'distance_error_m'), ('angle', 'angle_error_deg'))}
+
+
 def measure(depth, pattern, controller, goals, args, limits):
     """Fly one chain to every goal; return its JSON row."""
     formation = chain(depth, pattern, limits)
@@ -114,9 +124,9 @@ def measure(depth, pattern, controller, goals, args, limits):
         'chain': formation.name, 'pattern': pattern, 'depth': depth, 'controller': controller,
         'slot': {'distance_m': SLOTS[pattern][0], 'angle_deg': SLOTS[pattern][1]},
         'ranks': ranks,
-        'last_over_rank_2': {
-            'distance': last['distance_error_m'] / second['distance_error_m'],
-            'angle': last['angle_error_deg'] / second['angle_error_deg']},
+        'last_over_rank_2': ratios(last, second, '{}'),
+        'last_over_rank_2_whole_run': ratios(last, second, 'whole_run_{}'),
+        'last_over_rank_2_peak': ratios(last, second, 'peak_{}'),
         'min_separation_m': min(run['min_separation_m'] for run in runs),
         'every_goal_reached': all(run['reached'] for run in runs),
         'steps': [run['steps'] for run in runs],
@@ -129,7 +139,7 @@ def table(rows):
     depth = max(row['depth'] for row in rows)
     shown = [rank for rank in RANK_COLUMNS if rank <= depth]
     header = (['chain', 'controller'] + [f'rank {rank}' for rank in shown]
-              + ['last rank / rank 2', 'closest approach (m)'])
+              + ['last rank / rank 2', 'whole run', 'peaks', 'closest approach (m)'])
     lines = ['| ' + ' | '.join(header) + ' |', '|' + ' --- |' * len(header)]
     for row in rows:
         cells = [f'{row["pattern"].replace("_", " ")}, {row["depth"]} deep', row['controller']]
@@ -140,9 +150,9 @@ def table(rows):
             figures = row['ranks'][rank - 1]
             cells.append(f'{figures["distance_error_m"]:.3f} m, '
                          f'{figures["angle_error_deg"]:.2f} deg')
-        ratio = row['last_over_rank_2']
-        cells += [f'{ratio["distance"]:.2f}, {ratio["angle"]:.2f}',
-                  f'{row["min_separation_m"]:.1f}']
+        for key in ('last_over_rank_2', 'last_over_rank_2_whole_run', 'last_over_rank_2_peak'):
+            cells.append(f'{row[key]["distance"]:.1f}, {row[key]["angle"]:.1f}')
+        cells.append(f'{row["min_separation_m"]:.1f}')
         lines.append('| ' + ' | '.join(cells) + ' |')
     return lines
 
@@ -157,9 +167,11 @@ def describe(args, goals):
     return (f'`python benchmarks/string_stability.py --doc docs/node_graph.md` '
             f'({len(goals)} goals: {corner}{drawn}; slots {slots}). A cell gives the mean '
             '|distance error| and mean |angle error| of the follower at that rank over the '
-            "second half of each run (the evaluator's figures), averaged over the goals; "
-            "the last two columns give the last rank's figures over rank 2's (distance, "
-            'angle) and the closest approach of two vessels in any run.')
+            "second half of each run (the evaluator's figures), averaged over the goals. "
+            "'last rank / rank 2' divides the last rank's figures by rank 2's (distance, "
+            "angle); 'whole run' does the same with the means over the whole runs, 'peaks' "
+            'with the largest errors of any run; the last column is the closest approach of '
+            'two vessels in any run.')
 
 
 def write_doc(path, lines):

@@ -46,12 +46,16 @@ class Graph:
 
     def __init__(self, processes, name, goal, controller='classical', mode='lockstep',
                  sim_params=None, manager_params=None, policy_params=None):
+        """``name``: of a file of params/formations, or the path of another formation file."""
+        from usv_formation.formation import load_formation
+
         self.processes = processes
         self.name = name
         self.goal = goal
         self.controller = controller
-        self.formation = formation(name)
-        path = f'params/formations/{name}.yaml'
+        path = str(name) if str(name).endswith('.yaml') else f'params/formations/{name}.yaml'
+        self.path = path
+        self.formation = load_formation(path if path.startswith('/') else REPO_ROOT / path)
         # With ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, Fast DDS pings only the ports of
         # participants 0..3 on 127.0.0.1: two later participants never discover each other.
         # Every policy node talks to the simulator and the manager, so they start first and
@@ -83,8 +87,7 @@ class Graph:
         """All vessels' policy nodes in one fleet process on ``executor``."""
         self.policies['fleet'] = self.processes.start(
             ['ros2', 'run', 'usv_policy', 'fleet']
-            + ros_args({'formation': f'params/formations/{self.name}.yaml',
-                        'executor': executor, **self.policy_params}))
+            + ros_args({'formation': self.path, 'executor': executor, **self.policy_params}))
         return self.policies['fleet']
 
     def alive(self):

@@ -3,9 +3,9 @@
 Plan actors from a short chain-tuning run of the shipped ones (widened to the layout of
 params/chain_tuning.yaml if they lack it; a large learning rate, so that the plan steers
 them) fly case2 in lockstep, one process per vessel: the graph equals the offline evaluator,
-which rolls the leader forward itself at every step, although each rank takes its plan from
-the previous step's commands; every command carries the leader's coming turns, and every
-follower's its own predicted ones, which the vessel behind it observes (layout
+which relays the plan the same way, each rank taking its plan from the previous step's
+commands; every command carries the leader's coming turns, and every follower's its own
+predicted ones, which the vessel behind it observes (layout
 'relative_plan_slot_followed_plan'). A plan follower behind a node that forwards no plan falls
 back.
 """
@@ -62,12 +62,13 @@ def test_case2_with_plan_actors_equals_the_offline_evaluator(launch, watch, plan
                                    expected[:, column, :2], rtol=0, atol=1e-6, err_msg=vid)
     for counters in watcher.sim_status.vessels:
         assert (counters.commands, counters.safe_fallback) == (steps, 0), counters
-    # The leader's plan of a step is what it then sends; a follower r ranks behind forwards
-    # the leader's plan of step k - r, which came down the chain one step per rank.
+    # The leader's plan of a step is what it then sends, as long as the formation is deep
+    # (the roster's depth); a follower r ranks behind forwards, from its step k on, the
+    # leader's plan of step k - r, which came down the chain one step per rank.
     leader = watcher.commands['usv0']
     turns = [leader[k].turn_rate for k in range(steps)]
     assert max(map(abs, turns)) == pytest.approx(math.radians(4.0))
-    length = mdp.PLAN_HORIZON + mdp.PLAN_RELAY
+    length = mdp.PLAN_HORIZON + graph.formation.depth
     for k in range(steps):
         plan = list(leader[k].leader_plan)
         assert (leader[k].leader_plan_step, len(plan)) == (k, length)
@@ -78,8 +79,9 @@ def test_case2_with_plan_actors_equals_the_offline_evaluator(launch, watch, plan
         for k in range(steps):
             command = watcher.commands[vid][k]
             origin = max(0, k - rank)
-            assert command.leader_plan_step == origin, (vid, rank, k)
-            assert list(command.leader_plan) == list(leader[origin].leader_plan), (vid, k)
+            assert command.leader_plan_step == k, (vid, rank, k)
+            assert (list(command.leader_plan)
+                    == list(leader[origin].leader_plan)[k - origin:]), (vid, k)
     # Every follower sends its prediction of its own next turns, which the vessel behind it
     # observes: without them (the leader's plan in their place) the second rank flies
     # another path, so the graph above used them.

@@ -1,9 +1,14 @@
 """(a) case1 in lockstep, one process per vessel, equals the offline evaluator to 1e-6 m."""
 
+import math
+
 from graph_harness import evaluator_states
 from graph_harness import have_models
 import numpy as np
 import pytest
+from usv_formation import mdp
+from usv_formation.formation import chain_formation
+import yaml
 
 pytestmark = pytest.mark.ros
 
@@ -36,23 +41,46 @@ def test_case1_lockstep_equals_the_offline_evaluator(launch, watch, controller):
     assert graph.alive(), graph.describe()
 
 
-def test_case1_with_the_fleet_host_equals_the_offline_evaluator(launch, watch):
-    graph = launch('case1', GOAL)
-    watcher = watch(graph.formation.ids)
+@pytest.mark.skipif(not have_models(), reason='models/*.pt not trained yet')
+def test_a_chain_deeper_than_the_plan_relay_with_the_fleet_host_equals_the_evaluator(
+        launch, watch, tmp_path):
+    # 12 ranks, deeper than the PLAN_RELAY ranks a leader plans for until it knows its
+    # formation: the leader reads the depth from the roster, so every rank gets whole plan
+    # windows, as in the evaluator.
+    chain = chain_formation('chain12', 12, lambda rank: 'left' if rank % 2 else 'right', 24.0,
+                            math.radians(150.0))
+    assert chain.depth > mdp.PLAN_RELAY + 1
+    path = tmp_path / 'chain12.yaml'
+    path.write_text(yaml.safe_dump(chain.to_mapping()))
+    # 13 nodes in one process on a loaded host: a node that gave up waiting would fly a
+    # stale plan of the vessel ahead, so it waits as long as the harness does.
+    graph = launch(str(path), GOAL, controller='ddpg', policy_params={'pair_timeout': 60.0})
+    ids = graph.formation.ids
+    watcher = watch(ids)
+    for vid in ids:
+        watcher.watch_commands(vid)
     # The other tests run every node on the default EventsExecutor; this one covers the other.
     graph.start_fleet(executor='single')
     watcher.spin_until(lambda: watcher.done, graph)
-    expected = evaluator_states(graph.formation, GOAL, 'classical')
+    expected = evaluator_states(graph.formation, GOAL, 'ddpg')
     steps = watcher.step
     assert steps == len(expected) - 1
-    watcher.spin_until(lambda: all(steps in watcher.states[v] for v in graph.formation.ids),
-                       graph)
-    for column, vid in enumerate(graph.formation.ids):
+    watcher.spin_until(lambda: all(steps in watcher.states[v] for v in ids)
+                       and all(steps - 1 in watcher.commands[v] for v in ids), graph)
+    for column, vid in enumerate(ids):
         np.testing.assert_allclose(watcher.trajectory(vid, steps)[:, :2],
                                    expected[:, column, :2], rtol=0, atol=1e-6, err_msg=vid)
-    # The hosted nodes share the fleet node's readers: one per state topic (the leader's
-    # state is wanted by three nodes) and one of /clock.
-    topics = ['/clock', *(f'/{vid}/state' for vid in graph.formation.ids)]
+    assert [c.safe_fallback for c in watcher.sim_status.vessels] == [0] * len(ids)
+    # Each command of step k carries the leader's plan from step k on, one entry shorter per
+    # rank it travelled (rank r, chain index r).
+    for rank, vid in enumerate(ids):
+        carried = [(watcher.commands[vid][k].leader_plan_step,
+                    len(watcher.commands[vid][k].leader_plan)) for k in range(steps)]
+        assert carried == [(k, mdp.plan_length(chain.depth) - min(rank, k))
+                           for k in range(steps)], vid
+    # The hosted nodes share the fleet node's readers: one per state topic (each state is
+    # wanted by its vessel's node and its follower's) and one of /clock.
+    topics = ['/clock', *(f'/{vid}/state' for vid in ids)]
 
     def readers(topic):
         return [info.node_name for info in watcher.node.get_subscriptions_info_by_topic(topic)]

@@ -152,7 +152,10 @@ def test_in_lockstep_roles_switch_and_a_restarted_simulator_is_answered(
     commands = watcher.commands
 
     def leads(vid, k):
-        return k in commands[vid] and commands[vid][k].leader_plan_step == k
+        # A leader sends a plan and no prediction of its own; a follower both, the safe
+        # command neither.
+        return (k in commands[vid] and len(commands[vid][k].leader_plan) > 0
+                and not commands[vid][k].own_plan)
     watcher.spin_until(lambda: any(leads('usv1', k) for k in commands['usv1'] if k > switched),
                        graph)
     first = min(k for k in commands['usv1'] if k > switched and leads('usv1', k))
@@ -164,17 +167,20 @@ def test_in_lockstep_roles_switch_and_a_restarted_simulator_is_answered(
         assert counters[vid].missing == 0, f'{counters[vid]}\n{graph.describe()}'
         # At most the sample of the switch and the next one on the safe command.
         assert counters[vid].safe_fallback <= 2, f'{counters[vid]}\n{fleet.describe()}'
-    # The new leader sends its own plan and no own prediction; the old one flies the left
-    # follower's actor (which predicts its turns) and relays the new leader's plan, one
-    # rank behind it; usv3, two ranks behind, relays the same plan one step later.
+    # The new leader sends its own plan, as long as the new roster is deep, and no own
+    # prediction; the old one flies the left follower's actor (which predicts its turns) and
+    # relays the new leader's plan of the step before, one rank behind it; usv3, two ranks
+    # behind, relays the same plan one step later; each from its own step on.
     ranks = {'usv0': 1, 'usv2': 1, 'usv3': 2, 'usv4': 3, 'usv5': 3}
     for k in range(first + 3, end):
-        assert leads('usv1', k) and not commands['usv1'][k].own_plan, k
+        assert leads('usv1', k) and commands['usv1'][k].leader_plan_step == k, k
+        assert len(commands['usv1'][k].leader_plan) == mdp.PLAN_HORIZON + 3, k
         assert not leads('usv0', k) and len(commands['usv0'][k].own_plan) == mdp.PLAN_HORIZON
         for vid, rank in ranks.items():
             command = commands[vid][k]
-            assert command.leader_plan_step == k - rank, (vid, k, command.leader_plan_step)
-            assert list(command.leader_plan) == list(commands['usv1'][k - rank].leader_plan)
+            assert command.leader_plan_step == k, (vid, k, command.leader_plan_step)
+            assert (list(command.leader_plan)
+                    == list(commands['usv1'][k - rank].leader_plan)[rank:]), (vid, k)
             assert not command.safe_fallback, (vid, k)
 
     # A leader assignment without a goal (a manager that has none yet) keeps the last one.

@@ -22,8 +22,9 @@ bool safe_fallback
 
 # The formation leader's turn-rate commands [rad/s] for steps leader_plan_step,
 # leader_plan_step + 1, ...: the leader sends its own (its law rolled forward, from this step
-# on); a follower whose model observes the plan forwards the one it used, which came with the
-# followed vessel's command of the step before (so leader_plan_step lags one step per rank).
+# on, 10 + the formation's depth of them); a follower whose model observes the plan forwards
+# the one it used, which came with the followed vessel's command of the step before, from this
+# step on (one entry fewer per rank; at least its last 10, stamped with their step).
 # Empty: no plan (other followers, or the safe command).
 float64[] leader_plan
 uint32 leader_plan_step
