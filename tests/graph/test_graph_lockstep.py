@@ -4,6 +4,7 @@ import math
 
 from graph_harness import evaluator_states
 from graph_harness import have_models
+from graph_harness import LOCKSTEP_TIMEOUT
 import numpy as np
 import pytest
 from usv_formation import mdp
@@ -53,8 +54,9 @@ def test_a_chain_deeper_than_the_plan_relay_with_the_fleet_host_equals_the_evalu
     path = tmp_path / 'chain12.yaml'
     path.write_text(yaml.safe_dump(chain.to_mapping()))
     # 13 nodes in one process on a loaded host: a node that gave up waiting would fly a
-    # stale plan of the vessel ahead, so it waits as long as the harness does.
-    graph = launch(str(path), GOAL, controller='ddpg', policy_params={'pair_timeout': 60.0})
+    # stale plan of the vessel ahead, so it waits half the simulator's lockstep timeout.
+    graph = launch(str(path), GOAL, controller='ddpg',
+                   policy_params={'pair_timeout': LOCKSTEP_TIMEOUT / 2.0})
     ids = graph.formation.ids
     watcher = watch(ids)
     for vid in ids:
