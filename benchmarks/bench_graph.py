@@ -57,11 +57,15 @@ def tree_formation(count, path):
 
 
 class Run:
-    """Processes of one graph run, all stopped with SIGINT at the end."""
+    """Processes of one graph run, all stopped with SIGINT at the end.
 
-    def __init__(self, logs=LOGS):
+    ``env``: the environment of every process it starts (default: this one's).
+    """
+
+    def __init__(self, logs=LOGS, env=None):
         self.processes = []
         self.logs = logs
+        self.env = env
         logs.mkdir(parents=True, exist_ok=True)
 
     def start(self, *args):
@@ -72,7 +76,8 @@ class Run:
         """Start ``command`` (a list) with ``env``, logging to LOGS/NN_<name>.log."""
         log = self.logs / f'{len(self.processes):02d}_{name}.log'
         with open(log, 'w', encoding='utf-8') as stream:
-            process = subprocess.Popen(command, cwd=ROOT, env=env, stdin=subprocess.DEVNULL,
+            process = subprocess.Popen(command, cwd=ROOT, env=env or self.env,
+                                       stdin=subprocess.DEVNULL,
                                        stdout=stream, stderr=stream, start_new_session=True)
         process.log = log
         self.processes.append(process)
@@ -189,12 +194,17 @@ class Monitor:
 
 def finish(monitor, result, out):
     """Write ``result`` (with the load average now) as JSON to ``out``; stop the monitor."""
+    write_result(result, out)
+    monitor.close()
+    return 0
+
+
+def write_result(result, out):
+    """Write ``result``, its ``machine`` given the load average now, as JSON to ``out``."""
     result['machine']['load_average_end'] = os.getloadavg()
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     Path(out).write_text(json.dumps(result, indent=2) + '\n')
     print(f'wrote {out}')
-    monitor.close()
-    return 0
 
 
 def lease_ros_domain(name):

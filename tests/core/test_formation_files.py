@@ -4,8 +4,10 @@ import glob
 import math
 import os
 import re
+import subprocess
+import sys
 
-from _paths import formation_file, PARAMS, VESSELS
+from _paths import formation_file, PARAMS, ROOT, VESSELS
 import numpy as np
 import pytest
 from usv_formation.formation import (CORNER_GOALS, FormationError, load_formation,
@@ -336,3 +338,25 @@ def test_a_file_that_is_not_utf8_text_is_a_formation_error(tmp_path):
     with pytest.raises(FormationError) as error:
         load_formation(path)
     assert str(path) in str(error.value) and 'not UTF-8 text' in str(error.value)
+
+
+def test_fleet100_is_what_its_generator_writes_a_shallow_tree_of_feasible_separate_slots(
+        tmp_path):
+    out = tmp_path / 'fleet100.yaml'
+    subprocess.run([sys.executable, os.path.join(ROOT, 'tools', 'fleet_formation.py'),
+                    '--out', str(out)], check=True, capture_output=True)
+    assert out.read_text() == open(formation_file('fleet100'), encoding='utf-8').read()
+    formation = load_formation(formation_file('fleet100'))
+    assert len(formation.vessels) == 100
+    assert formation.slots_beyond_limits(VesselLimits.from_yaml(VESSELS)) == []
+    topology = formation.topology()
+    rank = np.zeros(100, dtype=int)
+    for i in topology.follower_index:
+        rank[i] = rank[topology.followed[i]] + 1
+    # Within the 10 ranks the leader's plan reaches (usv_formation.mdp.PLAN_RELAY).
+    assert rank.max() == 7
+    start = formation.initial_state()[:, :2]
+    gaps = np.hypot(*(start[:, None] - start[None]).transpose(2, 0, 1))
+    assert gaps[np.triu_indices(100, k=1)].min() >= 11.9
+    offsets = np.array(list(start_offsets(formation).values()))
+    assert offsets.shape == (99, 2) and np.abs(offsets).max() <= 0.1

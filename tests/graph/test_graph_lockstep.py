@@ -36,11 +36,8 @@ def test_case1_lockstep_equals_the_offline_evaluator(launch, watch, controller):
     assert graph.alive(), graph.describe()
 
 
-def test_case1_with_the_fleet_host_equals_the_offline_evaluator(launch, watch):
-    graph = launch('case1', GOAL)
-    watcher = watch(graph.formation.ids)
-    # The other tests run every node on the default EventsExecutor; this one covers the other.
-    graph.start_fleet(executor='single')
+def assert_run_equals_the_classical_evaluator(graph, watcher):
+    """Wait for the run's end; every vessel's track is the evaluator's; return the steps."""
     watcher.spin_until(lambda: watcher.done, graph)
     expected = evaluator_states(graph.formation, GOAL, 'classical')
     steps = watcher.step
@@ -50,6 +47,15 @@ def test_case1_with_the_fleet_host_equals_the_offline_evaluator(launch, watch):
     for column, vid in enumerate(graph.formation.ids):
         np.testing.assert_allclose(watcher.trajectory(vid, steps)[:, :2],
                                    expected[:, column, :2], rtol=0, atol=1e-6, err_msg=vid)
+    return steps
+
+
+def test_case1_with_the_fleet_host_equals_the_offline_evaluator(launch, watch):
+    graph = launch('case1', GOAL)
+    watcher = watch(graph.formation.ids)
+    # The other tests run every node on the default EventsExecutor; this one covers the other.
+    graph.start_fleet(executor='single')
+    assert_run_equals_the_classical_evaluator(graph, watcher)
     # The hosted nodes share the fleet node's readers: one per state topic (the leader's
     # state is wanted by three nodes) and one of /clock.
     topics = ['/clock', *(f'/{vid}/state' for vid in graph.formation.ids)]
@@ -64,6 +70,33 @@ def test_case1_with_the_fleet_host_equals_the_offline_evaluator(launch, watch):
     for topic in topics:
         assert readers(topic).count('fleet') == 1, (topic, readers(topic))
         assert not {'leader', 'follower'} & set(readers(topic)), (topic, readers(topic))
+
+
+def test_case1_split_over_two_fleet_hosts_equals_the_offline_evaluator(launch, watch):
+    """The mission runner's ``--fleet-hosts 2`` nodes: each host runs its share of case1."""
+    from usv_tools.mission_graph import MissionConfig
+    from usv_tools.mission_graph import policy_nodes
+
+    graph = launch('case1', GOAL)
+    watcher = watch(graph.formation.ids)
+    config = MissionConfig(formation='params/formations/case1.yaml', goal=GOAL,
+                           controller='classical', fleet=True, fleet_hosts=2)
+    specs = policy_nodes(config)
+    assert [spec.parameters['vessel_ids'] for spec in specs] == [['usv0', 'usv1'], ['usv2']]
+    for spec in specs:
+        graph.policies[spec.name] = graph.processes.start(spec.ros2_run_args())
+    steps = assert_run_equals_the_classical_evaluator(graph, watcher)
+    for counters in watcher.sim_status.vessels:
+        assert (counters.commands, counters.missing) == (steps, 0), counters
+    # usv1 follows usv0 in the same host; usv2 (in the other) reads usv0's state too.
+    topic = '/usv0/state'
+
+    def readers():
+        return sorted(info.node_name
+                      for info in watcher.node.get_subscriptions_info_by_topic(topic))
+
+    watcher.spin_until(lambda: {'fleet_0', 'fleet_1'} <= set(readers()), graph)
+    assert 'fleet' not in readers()
 
 
 def test_a_held_simulator_waits_at_step_0_until_sim_start(launch, watch, ros_harness):

@@ -27,7 +27,7 @@ def assert_same_figures(analyzed, expected):
 
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
 def test_analyzer_equals_evaluator_on_a_synthetic_bag(tmp_path, storage):
-    from usv_policy.evaluate import plot_run
+    from usv_policy.run_plots import plot_run
     from usv_tools.analyze import main
 
     runs, trajectories = evaluator_run('case3', (450.0, 450.0))
@@ -47,6 +47,32 @@ def test_analyzer_equals_evaluator_on_a_synthetic_bag(tmp_path, storage):
     evaluator_plots = _plots(tmp_path / 'evaluator_plots')
     assert len(evaluator_plots) == 2
     assert _plots(tmp_path / 'plots') == evaluator_plots
+
+
+@pytest.mark.parametrize('case, legend, bands', [('case3', 7, 0), ('fleet100', 3, 7)])
+def test_plots_name_every_vessel_of_a_small_formation_and_every_rank_of_a_large_one(
+        tmp_path, case, legend, bands):
+    import matplotlib
+
+    matplotlib.use('Agg')
+    from matplotlib import pyplot as plt
+    from usv_policy.run_plots import followers_figure
+    from usv_policy.run_plots import plot_run
+    from usv_policy.run_plots import trajectory_figure
+
+    runs, [(formation, goal, states)] = evaluator_run(case, (450.0, 450.0), steps=5)
+    trajectory = trajectory_figure(formation, goal, states, 'title')
+    followers = followers_figure(formation, states, 'title')
+    # case3: one entry per vessel and the goal; fleet100: leader, start and goal, the ranks
+    # on a colour bar (a second axes) and one median line and band per rank in each panel.
+    assert len(trajectory.axes[0].get_legend().get_texts()) == legend
+    assert len(trajectory.axes) == (2 if bands else 1)
+    panel = followers.axes[2]
+    assert len(panel.collections) == bands
+    assert len(panel.lines) == (bands or len(formation.vessels) - 1)
+    plt.close('all')
+    assert [p.rsplit('_', 1)[1] for p in plot_run(formation, goal, states, runs[0], tmp_path)
+            ] == ['trajectory.png', 'followers.png']
 
 
 def test_analyzer_takes_formation_and_goal_from_the_roster(tmp_path):

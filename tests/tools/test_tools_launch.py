@@ -57,7 +57,7 @@ def launched_nodes(monkeypatch, overrides):
     context = {action.args[0]: action.kwargs['default_value'] for action in declared}
     context.update(overrides)
     return [(node.kwargs['package'], node.kwargs['executable'], node.kwargs['namespace'] or '',
-             node.kwargs['parameters'][0])
+             node.kwargs['parameters'][0], tuple(node.kwargs['ros_arguments']))
             for node in opaque.kwargs['function'](context)]
 
 
@@ -74,7 +74,7 @@ def runner_nodes(argv):
     # cannot, so its simulator starts at once: the one difference in parameters.
     (held,) = [spec for spec in graph_nodes(config, hold=True) if spec.name == 'simulator']
     assert held.parameters['hold'] is True
-    return [(spec.package, spec.executable, spec.namespace, spec.parameters)
+    return [(spec.package, spec.executable, spec.namespace, spec.parameters, spec.ros_arguments)
             for spec in [recorder_node(config), *graph_nodes(config), *policy_nodes(config)]]
 
 
@@ -86,7 +86,9 @@ def runner_nodes(argv):
      {'formation': 'params/formations/case1.yaml', 'goal': '50,-20', 'mode': 'realtime',
       'rate_factor': '2.5', 'controller': 'classical', 'max_steps': '40',
       'lockstep_timeout': '3', 'storage': 'sqlite3', 'split_duration': '4', 'fleet': 'true'}),
-], ids=['defaults', 'every-argument'])
+    (['--formation', 'params/formations/case3.yaml', '--fleet', '--fleet-hosts', '4'],
+     {'formation': 'params/formations/case3.yaml', 'fleet': 'true', 'fleet_hosts': '4'}),
+], ids=['defaults', 'every-argument', 'fleet-hosts'])
 def test_the_launch_file_starts_the_runners_nodes(monkeypatch, tmp_path, runner_args,
                                                   launch_args):
     monkeypatch.chdir(REPO_ROOT)
@@ -97,3 +99,23 @@ def test_the_launch_file_starts_the_runners_nodes(monkeypatch, tmp_path, runner_
     assert launched == runner
     assert [node[:2] for node in launched][:3] == [
         ('usv_tools', 'recorder'), ('usv_manager', 'manager'), ('usv_sim', 'simulator')]
+
+
+def test_fleet_hosts_share_the_vessels_in_formation_order_each_under_its_own_name():
+    from usv_formation.formation import load_formation
+    from usv_tools.mission_graph import MissionConfig
+    from usv_tools.mission_graph import policy_nodes
+
+    path = str(REPO_ROOT / 'params' / 'formations' / 'case3.yaml')
+    specs = policy_nodes(MissionConfig(formation=path, goal=(0.0, 0.0), fleet=True,
+                                       fleet_hosts=4))
+    assert [spec.parameters['vessel_ids'] for spec in specs] == [
+        ['usv0', 'usv1'], ['usv2', 'usv3'], ['usv4'], ['usv5']]
+    assert [spec.ros_arguments for spec in specs] == [
+        ('-r', f'fleet:__node:=fleet_{k}') for k in range(4)]
+    assert specs[0].ros2_run_args()[5:7] == ['-r', 'fleet:__node:=fleet_0']
+    # More hosts than vessels: one vessel each, no empty host.
+    many = policy_nodes(MissionConfig(formation=path, goal=(0.0, 0.0), fleet=True,
+                                      fleet_hosts=9))
+    assert [spec.parameters['vessel_ids'] for spec in many] == [
+        [vid] for vid in load_formation(path).ids]

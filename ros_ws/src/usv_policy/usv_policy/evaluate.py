@@ -26,10 +26,11 @@ import sys
 
 import numpy as np
 from usv_formation import classical, kinematics, metrics
-from usv_formation.formation import CORNER_GOALS, LEADER, load_formation, parse_goal
+from usv_formation.formation import CORNER_GOALS, load_formation, parse_goal
 from usv_policy import evaluation_sets
 from usv_policy.actor import write_metadata
 from usv_policy.rollout import DdpgController, run_formation
+from usv_policy.run_plots import plot_run
 
 DEFAULT_FORMATIONS = [f'params/formations/case{i}.yaml' for i in range(1, 5)]
 
@@ -66,47 +67,6 @@ def evaluate_formations(formations, goals, controller_name, models_dir, steps, l
                          'controller': controller_name, **summary})
             trajectories.append((formation, goal, states))
     return runs, trajectories
-
-
-def plot_run(formation, goal, states, run, out_dir):
-    """Figs. 11-19 style: trajectories, and per follower speed, heading and errors."""
-    import matplotlib
-
-    matplotlib.use('Agg')
-    from matplotlib import pyplot as plt
-
-    os.makedirs(out_dir, exist_ok=True)
-    stem = (f'{run["formation"]}_{run["controller"]}_goal_{goal[0]:.0f}_{goal[1]:.0f}')
-    fig, ax = plt.subplots(figsize=(6, 6))
-    for i, vessel in enumerate(formation.vessels):
-        ax.plot(states[:, i, 0], states[:, i, 1], lw=2 if vessel.role == LEADER else 1,
-                label=f'{vessel.id} ({vessel.role})')
-        ax.plot(states[0, i, 0], states[0, i, 1], 'ko', ms=3)
-    ax.plot(*goal, 'r*', ms=14, label='goal')
-    ax.set(xlabel='x (m)', ylabel='y (m)', aspect='equal',
-           title=f'{run["formation"]} {run["controller"]}: goal {goal}')
-    ax.legend(fontsize=7)
-    fig.savefig(os.path.join(out_dir, stem + '_trajectory.png'), dpi=90)
-    plt.close(fig)
-
-    distance_error, angle_error = metrics.follower_errors(formation, states)
-    followers = [i for i, v in enumerate(formation.vessels) if v.role != LEADER]
-    fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
-    panels = [(axes[0, 0], states[:, followers, 2], 'speed (m/s)'),
-              (axes[0, 1], np.degrees(np.unwrap(states[:, followers, 3], axis=0)),
-               'heading (deg)'),
-              (axes[1, 0], distance_error, 'distance error (m)'),
-              (axes[1, 1], np.degrees(angle_error), 'angle error (deg)')]
-    for ax, values, label in panels:
-        for column, i in enumerate(followers):
-            ax.plot(values[:, column], label=formation.vessels[i].id)
-        ax.set(ylabel=label, xlabel='step')
-        ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=7)
-    fig.suptitle(f'{run["formation"]} {run["controller"]}: goal {goal}')
-    fig.tight_layout()
-    fig.savefig(os.path.join(out_dir, stem + '_followers.png'), dpi=90)
-    plt.close(fig)
 
 
 def print_table(runs, stream=sys.stdout):

@@ -8,9 +8,9 @@ r"""``ros2 run usv_policy fleet``: many vessels' policy nodes in one process, on
 For large simulated fleets (rclpy composition): one :class:`usv_policy.policy_node.PolicyNode`
 per vessel, each in its vessel's namespace (``/usv3/follower``), all spun by a single
 executor (``executor``: ``events``, the default, or ``single``; see
-:func:`usv_graph.node_runner.declare_executor`). The vessels are those of ``formation`` or
-the ids in ``vessel_ids`` (optionally with ``follow``, one entry per id, for vessels that
-join).
+:func:`usv_graph.node_runner.declare_executor`). The vessels are those of ``formation`` (of
+them only the ids in ``vessel_ids``, if given: a fleet split over several hosts) or the ids
+in ``vessel_ids`` (optionally with ``follow``, one entry per id, for vessels that join).
 Per-vessel processes (``leader`` / ``follower``) remain the onboard deployment.
 """
 
@@ -46,7 +46,7 @@ class FleetNode(Node):
         declare = params.declare
         formation_file = declare('formation', '', 'Formation YAML whose vessels this process '
                                  'hosts.', read_only=True)
-        declare('vessel_ids', [''], 'Vessel ids to host when no formation is given.',
+        declare('vessel_ids', [''], 'Vessel ids to host: of the formation, if one is given.',
                 read_only=True)
         declare('follow', [''], 'Per vessel id: the vessel to follow when it joins (empty: '
                 'it is in the roster already).', read_only=True)
@@ -66,7 +66,13 @@ class FleetNode(Node):
                 formation = load_formation(resolve_path(formation_file))
             except (OSError, FormationError) as error:
                 raise ParameterError(f"invalid parameter 'formation': {error}") from None
-            self.vessels = [(v.id, v.role == LEADER, '') for v in formation.vessels]
+            chosen = [vid for vid in values['vessel_ids'] if vid] or formation.ids
+            unknown = sorted(set(chosen) - set(formation.ids))
+            if unknown:
+                raise ParameterError(f"invalid parameter 'vessel_ids': {unknown} are not "
+                                     f'vessels of {formation_file}')
+            self.vessels = [(v.id, v.role == LEADER, '') for v in formation.vessels
+                            if v.id in chosen]
         else:
             ids = [vid for vid in values['vessel_ids'] if vid]
             follow = list(values['follow']) + [''] * len(ids)

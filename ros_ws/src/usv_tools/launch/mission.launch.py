@@ -29,7 +29,7 @@ def _nodes(context):
                             for name in LAUNCH_ARGUMENTS})
     return [Node(package=spec.package, executable=spec.executable, name=None,
                  namespace=spec.namespace or None, parameters=[spec.parameters],
-                 output='screen')
+                 ros_arguments=list(spec.ros_arguments), output='screen')
             for spec in mission_nodes(config)]
 
 

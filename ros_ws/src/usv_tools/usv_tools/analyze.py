@@ -11,7 +11,7 @@ Reads a rosbag2 bag (MCAP or sqlite3; ours or one from ``ros2 bag record``) with
 rebuilds the states ``(S + 1, N, 4)`` of the run from the ``/<id>/state`` topics and scores
 them with :func:`usv_formation.metrics.summarize_run`, exactly as ``ros2 run usv_policy
 evaluate`` scores its own rollouts; the plots are the evaluator's
-(:func:`usv_policy.evaluate.plot_run`). The formation (roles, followed vessels, slots) and
+(:func:`usv_policy.run_plots.plot_run`). The formation (roles, followed vessels, slots) and
 the goal come from the latched ``/formation/roster`` in the bag, or from ``--formation`` and
 ``--goal``. The ``/<id>/cmd`` topics add per vessel: commands, safe-fallback commands,
 missing commands and late commands. When the bag holds the simulator's latched
@@ -271,7 +271,7 @@ def format_table(run, formation):
 
 def write_outputs(run, formation, goal, states, json_path=None, plots_dir=None):
     """Write the JSON (evaluator schema) and the evaluator's plots."""
-    from usv_policy.evaluate import plot_run
+    from usv_policy.run_plots import plot_run
 
     if json_path:
         os.makedirs(os.path.dirname(os.path.abspath(json_path)), exist_ok=True)

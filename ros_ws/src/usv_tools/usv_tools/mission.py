@@ -277,8 +277,12 @@ class Monitor:
 class Mission:
     """Start, watch and stop the processes of one mission."""
 
-    def __init__(self, config, output, domain_id, stop_event, out=sys.stdout):
+    def __init__(self, config, output, domain_id, stop_event, out=sys.stdout,
+                 ready_timeout=READY_TIMEOUT_S):
         self.config = config
+        # Seconds the policies get to come up: 100 policy nodes in one process take ~30 s to
+        # build on a loaded 2-core machine before their writers can be matched.
+        self.ready_timeout = ready_timeout
         self.output = Path(output)
         self.domain_id = domain_id
         self.stop_event = stop_event
@@ -327,17 +331,17 @@ class Mission:
                                    f'{READY_TIMEOUT_S:g} s (log {self.recorder.log_path})')
             self.monitor.spin(0.1)
         self.say(f'recorder subscribed to the graph; starting the policies '
-                 f'({"fleet host" if self.config.fleet else f"{len(vessel_ids)} processes"}, '
+                 f'({hosting(self.config, len(vessel_ids))}, '
                  f'{self.config.controller})')
         for spec in policy_nodes(self.config):
             self._start(spec)
         policies_started = time.monotonic()
-        deadline = policies_started + READY_TIMEOUT_S
+        deadline = policies_started + self.ready_timeout
         while pending := self.monitor.not_yet_recording(self.recorder.log_text()):
             self._check()
             if time.monotonic() > deadline:
                 raise MissionError(f'the recorder did not match and receive every publisher of '
-                                   f'{pending} within {READY_TIMEOUT_S:g} s '
+                                   f'{pending} within {self.ready_timeout:g} s '
                                    f'(log {self.recorder.log_path})')
             self.monitor.spin(0.1)
         self.monitor.start_simulator(READY_TIMEOUT_S)
@@ -397,6 +401,13 @@ class Mission:
             self.monitor = None
 
 
+def hosting(config, vessels):
+    """How the policy nodes are hosted, in words."""
+    if not config.fleet:
+        return f'{vessels} processes'
+    return 'fleet host' if config.fleet_hosts == 1 else f'{config.fleet_hosts} fleet hosts'
+
+
 def build_parser():
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     parser.add_argument('--formation', default='params/formations/case3.yaml', metavar='FILE',
@@ -417,6 +428,12 @@ def build_parser():
                              'the missing vessels hold heading and speed (default: %(default)s)')
     parser.add_argument('--fleet', action='store_true',
                         help='host every policy node in one process (usv_policy fleet)')
+    parser.add_argument('--fleet-hosts', type=int, default=1, metavar='N',
+                        help='with --fleet: split the vessels over N fleet host processes '
+                             '(consecutive vessels of the formation each; default: %(default)s)')
+    parser.add_argument('--ready-timeout', type=float, default=READY_TIMEOUT_S, metavar='S',
+                        help='wall seconds the policy processes get until the recorder has '
+                             'every command writer (default: %(default)s)')
     parser.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
     parser.add_argument('--split-duration', type=float, default=10.0,
                         help='wall seconds per bag file (bounds what a SIGKILL loses)')
@@ -444,6 +461,12 @@ def _config(args, parser):
     low, high = LOCKSTEP_TIMEOUT_RANGE
     if not low <= args.lockstep_timeout <= high:
         parser.error(f'--lockstep-timeout must be in [{low:g}, {high:g}] s')
+    if not args.ready_timeout > 0:
+        parser.error('--ready-timeout must be > 0')
+    if args.fleet_hosts < 1:
+        parser.error('--fleet-hosts must be >= 1')
+    if args.fleet_hosts > 1 and not args.fleet:
+        parser.error('--fleet-hosts needs --fleet')
     if args.split_duration <= 0:
         parser.error('--split-duration must be > 0')
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
@@ -465,7 +488,7 @@ def _config(args, parser):
         models=os.path.abspath(args.models), vessels=os.path.abspath(args.vessels),
         bag=os.path.abspath(output / 'bag'), storage=args.storage,
         split_duration=args.split_duration, max_steps=args.max_steps,
-        lockstep_timeout=args.lockstep_timeout, fleet=args.fleet)
+        lockstep_timeout=args.lockstep_timeout, fleet=args.fleet, fleet_hosts=args.fleet_hosts)
     return config, formation, output
 
 
@@ -519,7 +542,7 @@ def main(argv=None):
             except DomainLeaseError as e:
                 raise MissionError(f'{e}; give --domain-id') from None
             domain_id = lease.domain_id
-        mission = Mission(config, output, domain_id, stop)
+        mission = Mission(config, output, domain_id, stop, ready_timeout=args.ready_timeout)
         pace = f' x{config.rate_factor:g}' if config.mode == 'realtime' else ''
         mission.say(f'{formation.name} to goal ({config.goal[0]:g}, {config.goal[1]:g}), '
                     f'{config.mode}{pace}, {config.controller}; output {output}')

@@ -29,10 +29,14 @@ class NodeSpec:
     executable: str
     namespace: str = ''
     parameters: dict = field(default_factory=dict)
+    # ROS arguments before the parameters, e.g. a node-specific rename ``fleet:__node:=x``
+    # (a plain ``__node:=`` would rename every node of a process that hosts many).
+    ros_arguments: tuple = ()
 
     def ros2_run_args(self):
         """``ros2 run`` command line of this node."""
-        args = ['ros2', 'run', self.package, self.executable, '--ros-args']
+        args = ['ros2', 'run', self.package, self.executable, '--ros-args',
+                *self.ros_arguments]
         if self.namespace:
             args += ['-r', f'__ns:={self.namespace}']
         for key, value in self.parameters.items():
@@ -68,6 +72,7 @@ class MissionConfig:
     max_steps: int = 300
     lockstep_timeout: float = 1.0
     fleet: bool = False
+    fleet_hosts: int = 1
 
 
 # The launch file's arguments: name -> (default, description). The defaults are the mission
@@ -86,7 +91,8 @@ LAUNCH_ARGUMENTS = {
     'split_duration': ('10.0', 'wall seconds per bag file'),
     'max_steps': ('300', 'step limit of the run'),
     'lockstep_timeout': ('1.0', 'lockstep: wall seconds to wait for the commands of a step'),
-    'fleet': ('false', 'true: one fleet host process for every policy node'),
+    'fleet': ('false', 'true: fleet host processes for the policy nodes'),
+    'fleet_hosts': ('1', 'with fleet: how many fleet host processes share the vessels'),
 }
 
 
@@ -101,7 +107,7 @@ def launch_config(values):
         models=values['models'], vessels=values['vessels'], bag=values['bag'],
         storage=values['storage'], split_duration=float(values['split_duration']),
         max_steps=int(values['max_steps']), lockstep_timeout=float(values['lockstep_timeout']),
-        fleet=values['fleet'].lower() == 'true')
+        fleet=values['fleet'].lower() == 'true', fleet_hosts=int(values['fleet_hosts']))
 
 
 def recorder_node(config):
@@ -133,16 +139,39 @@ def graph_nodes(config, hold=False):
 
 
 def policy_nodes(config):
-    """Return one policy process per vessel of the formation, or the fleet host."""
+    """Return one policy process per vessel of the formation, or the fleet hosts.
+
+    With ``fleet_hosts`` N > 1 the vessels, in formation order (every vessel after the one
+    it follows), are cut into N runs of consecutive vessels of near-equal size: host k is
+    node ``fleet_k`` and hosts ``vessel_ids`` of the formation.
+    """
     formation_path = os.path.abspath(config.formation)
     shared = {'controller': config.controller, 'models_dir': os.path.abspath(config.models),
               'vessels': os.path.abspath(config.vessels)}
-    if config.fleet:
+    if config.fleet and config.fleet_hosts == 1:
         return [NodeSpec('fleet', 'usv_policy', 'fleet',
                          parameters={'formation': formation_path, **shared})]
+    vessels = load_formation(formation_path).vessels
+    if config.fleet:
+        return [NodeSpec(f'fleet_{k}', 'usv_policy', 'fleet',
+                         parameters={'formation': formation_path, 'vessel_ids': ids, **shared},
+                         ros_arguments=('-r', f'fleet:__node:=fleet_{k}'))
+                for k, ids in enumerate(split_evenly([v.id for v in vessels],
+                                                     config.fleet_hosts))]
     return [NodeSpec(vessel.id, 'usv_policy', 'leader' if vessel.role == LEADER else 'follower',
                      namespace=f'/{vessel.id}', parameters=dict(shared))
-            for vessel in load_formation(formation_path).vessels]
+            for vessel in vessels]
+
+
+def split_evenly(items, parts):
+    """Cut ``items`` into ``parts`` runs of consecutive items whose sizes differ by <= 1."""
+    size, extra = divmod(len(items), parts)
+    runs, start = [], 0
+    for k in range(parts):
+        end = start + size + (k < extra)
+        runs.append(list(items[start:end]))
+        start = end
+    return [run for run in runs if run]
 
 
 def mission_nodes(config):
