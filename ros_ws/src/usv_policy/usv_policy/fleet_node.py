@@ -51,6 +51,9 @@ class FleetNode(Node):
         declare('follow', [''], 'Per vessel id: the vessel to follow when it joins (empty: '
                 'it is in the roster already).', read_only=True)
         declare_executor(declare)
+        declare('node_services', False, 'true: every hosted node serves its parameters and '
+                'its type descriptions (7 services each); false: only the fleet node does.',
+                read_only=True)
         declare('controller', 'ddpg', "'ddpg' or 'classical', for every vessel.",
                 read_only=True)
         declare('models_dir', 'models', 'Models directory, for every vessel.', read_only=True)
@@ -96,14 +99,22 @@ class FleetNode(Node):
         true and its clock follows /clock as before).
         """
         shared = SharedSubscriptions(self)
+        # A node's parameter and type description services are 7 DDS request/reply pairs:
+        # at 100 hosted nodes 1400 endpoints, which every process of the graph discovers,
+        # and about 1 MB of this process's memory per node. The hosted nodes take their
+        # parameters from the fleet's command line, so by default only the fleet node serves.
+        services = self.get_parameter('node_services').value
         nodes = []
         for vid, is_leader, follow in self.vessels:
-            overrides = self.forwarded + [Parameter('vessel_id', value=vid)]
+            overrides = self.forwarded + [Parameter('vessel_id', value=vid),
+                                          Parameter('start_type_description_service',
+                                                    value=services)]
             if follow:
                 overrides.append(Parameter('follow', value=follow))
             node_class = LeaderNode if is_leader else FollowerNode
             node = node_class(namespace=f'/{vid}', parameter_overrides=overrides,
-                              shared_subscriptions=shared)
+                              shared_subscriptions=shared,
+                              start_parameter_services=services)
             node._time_source.detach_node()
             self._time_source.attach_clock(node.get_clock())
             nodes.append(node)
