@@ -97,6 +97,10 @@ def test_case1_split_over_two_fleet_hosts_equals_the_offline_evaluator(launch, w
 
     watcher.spin_until(lambda: {'fleet_0', 'fleet_1'} <= set(readers()), graph)
     assert 'fleet' not in readers()
+    # Only the hosts serve parameters (node_services defaults to false).
+    served = {name for name, _ in watcher.node.get_service_names_and_types()}
+    assert {'/fleet_0/get_parameters', '/fleet_1/get_parameters'} <= served, served
+    assert not {name for name in served if name.startswith('/usv')}, served
 
 
 def test_a_held_simulator_waits_at_step_0_until_sim_start(launch, watch, ros_harness):
