@@ -37,6 +37,7 @@ from bench_graph import ROOT
 from bench_graph import Run
 from bench_graph import start_simulator_and_manager
 from bench_graph import tree_formation
+from bench_graph import wait_started
 from bench_graph import write_result
 import yaml
 
@@ -88,13 +89,19 @@ def workspace_env(checkout):
 
 
 def lockstep(monitor, env, formation, policies, steps):
-    """Run ``policies`` (``[(name, ros2 run args)]``) with the graph; return their memory."""
+    """Run ``policies`` (``[(name, ros2 run args)]``) with the graph; return their memory.
+
+    The policies start first and the graph once each has built its nodes: 100 DDPG nodes
+    take longer to build than a lockstep run waits for a vessel's commands.
+    """
     monitor.reset()
     run = Run(ROOT / 'output' / 'memory_logs', env)
     try:
+        started = [(name, run.start(*args)) for name, args in policies]
+        for name, process in started:
+            wait_started(process, 'hosting ' if name == 'fleet' else 'policy node:', 600.0)
         start_simulator_and_manager(run, monitor, formation, 'goal:=[250.0,100000.0]',
                                     'mode:=lockstep', f'max_steps:={steps}')
-        started = [(name, run.start(*args)) for name, args in policies]
         monitor.spin_until(lambda: monitor.status is not None and monitor.status.done, 900.0)
         figures = [(name, memory_mb(p.pid)) for name, p in started]
         missing = sum(c.missing for c in monitor.status.vessels)
@@ -114,12 +121,12 @@ def mean_by_kind(figures):
             for kind, rows in kinds.items()}
 
 
-def measure(monitor, env, steps, sizes, show_mappings):
-    """Every figure of one workspace."""
+def measure(monitor, env, steps, sizes, show_mappings, per_vessel=True):
+    """Every figure of one workspace (``per_vessel``: with the per-vessel processes)."""
     result = {'per_vessel_process': {}, 'fleet_host': []}
     case3 = ROOT / 'params' / 'formations' / 'case3.yaml'
     ids = [v['id'] for v in yaml.safe_load(case3.read_text())['vessels']]
-    for controller in ('ddpg', 'classical'):
+    for controller in ('ddpg', 'classical') if per_vessel else ():
         policies = [('leader' if i == 0 else 'follower',
                      ['usv_policy', 'leader' if i == 0 else 'follower', '--ros-args', '-p',
                       f'vessel_id:={vid}', '-p', f'controller:={controller}'])
@@ -154,6 +161,8 @@ def main():
                         help='fleet host vessel counts')
     parser.add_argument('--compare', action='append', default=[], metavar='CHECKOUT',
                         help='another checkout (with its own ros_ws/install) to measure too')
+    parser.add_argument('--per-vessel', action=argparse.BooleanOptionalAction, default=True,
+                        help='measure the per-vessel policy processes too')
     parser.add_argument('--mappings', action='store_true',
                         help="list a DDPG follower's largest resident mappings")
     parser.add_argument('--out', default=str(ROOT / 'output' / 'memory.json'))
@@ -169,7 +178,8 @@ def main():
         for checkout in [str(ROOT)] + args.compare:
             print(f'== {checkout}', flush=True)
             result['workspaces'][checkout] = measure(monitor, workspace_env(checkout),
-                                                     args.steps, sizes, args.mappings)
+                                                     args.steps, sizes, args.mappings,
+                                                     args.per_vessel)
     finally:
         monitor.close()
     write_result(result, args.out)
