@@ -57,7 +57,10 @@ def mission_processes(mission_pid):
                 argv = stream.read().decode(errors='replace').split('\0')
         except (OSError, ValueError):
             continue
-        found[process_name(argv)] = int(entry)
+        name = process_name(argv)
+        # 'ros2': the workspace's shim, not yet replaced by the node (os.execv).
+        if name != 'ros2':
+            found[name] = int(entry)
     return found
 
 
