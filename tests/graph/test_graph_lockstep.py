@@ -96,6 +96,51 @@ def test_a_chain_deeper_than_the_plan_relay_with_the_fleet_host_equals_the_evalu
         assert not {'leader', 'follower'} & set(readers(topic)), (topic, readers(topic))
 
 
+def assert_run_equals_the_classical_evaluator(graph, watcher):
+    """Wait for the run's end; every vessel's track is the evaluator's; return the steps."""
+    watcher.spin_until(lambda: watcher.done, graph)
+    expected = evaluator_states(graph.formation, GOAL, 'classical')
+    steps = watcher.step
+    assert steps == len(expected) - 1
+    ids = graph.formation.ids
+    watcher.spin_until(lambda: all(steps in watcher.states[v] for v in ids), graph)
+    for column, vid in enumerate(ids):
+        np.testing.assert_allclose(watcher.trajectory(vid, steps)[:, :2],
+                                   expected[:, column, :2], rtol=0, atol=1e-6, err_msg=vid)
+    return steps
+
+
+def test_case1_split_over_two_fleet_hosts_equals_the_offline_evaluator(launch, watch):
+    """The mission runner's ``--fleet-hosts 2`` nodes: each host runs its share of case1."""
+    from usv_tools.mission_graph import MissionConfig
+    from usv_tools.mission_graph import policy_nodes
+
+    graph = launch('case1', GOAL)
+    watcher = watch(graph.formation.ids)
+    config = MissionConfig(formation='params/formations/case1.yaml', goal=GOAL,
+                           controller='classical', fleet=True, fleet_hosts=2)
+    specs = policy_nodes(config)
+    assert [spec.parameters['vessel_ids'] for spec in specs] == [['usv0', 'usv1'], ['usv2']]
+    for spec in specs:
+        graph.policies[spec.name] = graph.processes.start(spec.ros2_run_args())
+    steps = assert_run_equals_the_classical_evaluator(graph, watcher)
+    for counters in watcher.sim_status.vessels:
+        assert (counters.commands, counters.missing) == (steps, 0), counters
+    # usv1 follows usv0 in the same host; usv2 (in the other) reads usv0's state too.
+    topic = '/usv0/state'
+
+    def readers():
+        return sorted(info.node_name
+                      for info in watcher.node.get_subscriptions_info_by_topic(topic))
+
+    watcher.spin_until(lambda: {'fleet_0', 'fleet_1'} <= set(readers()), graph)
+    assert 'fleet' not in readers()
+    # Only the hosts serve parameters (node_services defaults to false).
+    served = {name for name, _ in watcher.node.get_service_names_and_types()}
+    assert {'/fleet_0/get_parameters', '/fleet_1/get_parameters'} <= served, served
+    assert not {name for name in served if name.startswith('/usv')}, served
+
+
 def test_a_held_simulator_waits_at_step_0_until_sim_start(launch, watch, ros_harness):
     """hold:=true: all step-0 commands arrive, yet step 1 comes only after /sim/start.
 

@@ -8,9 +8,9 @@ r"""``ros2 run usv_policy fleet``: many vessels' policy nodes in one process, on
 For large simulated fleets (rclpy composition): one :class:`usv_policy.policy_node.PolicyNode`
 per vessel, each in its vessel's namespace (``/usv3/follower``), all spun by a single
 executor (``executor``: ``events``, the default, or ``single``; see
-:func:`usv_graph.node_runner.declare_executor`). The vessels are those of ``formation`` or
-the ids in ``vessel_ids`` (optionally with ``follow``, one entry per id, for vessels that
-join).
+:func:`usv_graph.node_runner.declare_executor`). The vessels are those of ``formation`` (of
+them only the ids in ``vessel_ids``, if given: a fleet split over several hosts) or the ids
+in ``vessel_ids`` (optionally with ``follow``, one entry per id, for vessels that join).
 Per-vessel processes (``leader`` / ``follower``) remain the onboard deployment.
 """
 
@@ -46,11 +46,14 @@ class FleetNode(Node):
         declare = params.declare
         formation_file = declare('formation', '', 'Formation YAML whose vessels this process '
                                  'hosts.', read_only=True)
-        declare('vessel_ids', [''], 'Vessel ids to host when no formation is given.',
+        declare('vessel_ids', [''], 'Vessel ids to host: of the formation, if one is given.',
                 read_only=True)
         declare('follow', [''], 'Per vessel id: the vessel to follow when it joins (empty: '
                 'it is in the roster already).', read_only=True)
         declare_executor(declare)
+        declare('node_services', False, 'true: every hosted node serves its parameters and '
+                'its type descriptions (7 services each); false: only the fleet node does.',
+                read_only=True)
         declare('controller', 'ddpg', "'ddpg' or 'classical', for every vessel.",
                 read_only=True)
         declare('models_dir', 'models', 'Models directory, for every vessel.', read_only=True)
@@ -66,7 +69,13 @@ class FleetNode(Node):
                 formation = load_formation(resolve_path(formation_file))
             except (OSError, FormationError) as error:
                 raise ParameterError(f"invalid parameter 'formation': {error}") from None
-            self.vessels = [(v.id, v.role == LEADER, '') for v in formation.vessels]
+            chosen = [vid for vid in values['vessel_ids'] if vid] or formation.ids
+            unknown = sorted(set(chosen) - set(formation.ids))
+            if unknown:
+                raise ParameterError(f"invalid parameter 'vessel_ids': {unknown} are not "
+                                     f'vessels of {formation_file}')
+            self.vessels = [(v.id, v.role == LEADER, '') for v in formation.vessels
+                            if v.id in chosen]
         else:
             ids = [vid for vid in values['vessel_ids'] if vid]
             follow = list(values['follow']) + [''] * len(ids)
@@ -90,14 +99,22 @@ class FleetNode(Node):
         true and its clock follows /clock as before).
         """
         shared = SharedSubscriptions(self)
+        # A node's parameter and type description services are 7 DDS request/reply pairs:
+        # at 100 hosted nodes 1400 endpoints, which every process of the graph discovers,
+        # and about 1 MB of this process's memory per node. The hosted nodes take their
+        # parameters from the fleet's command line, so by default only the fleet node serves.
+        services = self.get_parameter('node_services').value
         nodes = []
         for vid, is_leader, follow in self.vessels:
-            overrides = self.forwarded + [Parameter('vessel_id', value=vid)]
+            overrides = self.forwarded + [Parameter('vessel_id', value=vid),
+                                          Parameter('start_type_description_service',
+                                                    value=services)]
             if follow:
                 overrides.append(Parameter('follow', value=follow))
             node_class = LeaderNode if is_leader else FollowerNode
             node = node_class(namespace=f'/{vid}', parameter_overrides=overrides,
-                              shared_subscriptions=shared)
+                              shared_subscriptions=shared,
+                              start_parameter_services=services)
             node._time_source.detach_node()
             self._time_source.attach_clock(node.get_clock())
             nodes.append(node)
