@@ -107,8 +107,8 @@ def main():
     parser.add_argument('--every', type=int, default=500, help='samples between records')
     parser.add_argument('--warmup', type=int, default=5000,
                         help='sample from which the RSS growth is reported')
-    parser.add_argument('--lockstep-timeout', type=float, default=1.0,
-                        help="the simulator's lockstep_timeout (its default: 1 s)")
+    parser.add_argument('--lockstep-timeout', type=float, default=30.0,
+                        help="the simulator's lockstep_timeout (its default: 30 s)")
     parser.add_argument('--wall-limit', type=float, default=0.0,
                         help='stop after this many wall seconds (0: run to the end)')
     parser.add_argument('--out', default='', help='JSON path (default output/soak-<n>.json)')

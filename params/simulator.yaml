@@ -6,7 +6,7 @@ simulator:
     vessels: params/vessels.yaml   # limits file (Table II)
     mode: lockstep                 # lockstep | realtime
     rate_factor: 1.0               # realtime: samples per wall second (1.0 = the real 1 Hz)
-    lockstep_timeout: 1.0          # wall s to wait for a step's commands
+    lockstep_timeout: 30.0         # wall s to wait for a live vessel's command
     sync_timeout: 30.0             # wall s to wait for a vessel's first command
     resend_period: 0.2             # wall s between republications of a waiting step
     max_steps: 300                 # the run ends after this many samples

@@ -10,10 +10,6 @@ MODELS = REPO_ROOT / 'models'
 FORMATIONS = REPO_ROOT / 'params' / 'formations'
 # Generous wall-clock safety nets; no assertion depends on speed.
 SAFETY = 120.0
-# The tests count missed commands, so a miss must mean a vessel that did not answer, not a
-# shared host's hiccup: the simulator's 1 s default was missed by three live followers in a
-# CI run while a killed vessel's process went down (one 1.01 s late).
-LOCKSTEP_TIMEOUT = 5.0
 
 
 def have_models():
@@ -52,14 +48,12 @@ class Graph:
         self.controller = controller
         self.formation = formation(name)
         path = f'params/formations/{name}.yaml'
-        # With ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, Fast DDS pings only the ports of
-        # participants 0..3 on 127.0.0.1: two later participants never discover each other.
-        # Every policy node talks to the simulator and the manager, so they start first and
-        # get low participant ids (the test's own node holds one too).
+        # The simulator's lockstep_timeout stays at its default (30 s): the tests count missed
+        # commands, so a miss must mean a vessel whose node is gone, not a shared host's
+        # hiccup. The simulator and the manager start first, as the mission runner starts them.
         self.sim = processes.start(
             ['ros2', 'run', 'usv_sim', 'simulator']
-            + ros_args({'formation': path, 'goal': goal, 'mode': mode,
-                        'lockstep_timeout': LOCKSTEP_TIMEOUT, **(sim_params or {})}))
+            + ros_args({'formation': path, 'goal': goal, 'mode': mode, **(sim_params or {})}))
         self.sim.wait_for_line(r'simulator: mode=')
         self.manager = processes.start(
             ['ros2', 'run', 'usv_manager', 'manager']

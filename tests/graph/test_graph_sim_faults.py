@@ -1,7 +1,8 @@
-"""Simulator faults: a rogue command writer, every policy node gone, the start-up grace."""
+"""Simulator faults: a rogue writer, a stalled node, every node gone, the start-up grace."""
 
 import math
 import signal
+import time
 
 from graph_harness import call
 from graph_harness import evaluator_states
@@ -31,8 +32,11 @@ def test_a_rogue_writer_is_refused_and_a_graph_without_vessels_ends(launch, watc
     """A second writer on /usv1/cmd answers every state with a plausible command.
 
     Each of its commands is refused (counted, alerted once), so the run equals the offline
-    evaluator's; usv1's node restarts and its new writer is bound; then every policy process
-    stops and the run ends with 'no_vessels'.
+    evaluator's; usv1's node is replaced and the new node's writer is bound once the old one
+    has left; usv2's node stopped (SIGSTOP) for longer than a second is waited for; then every
+    policy process ends (SIGINT, and one SIGKILL) and, with lockstep_timeout far beyond the
+    test's safety net, the simulator gives the vessels up as their writers leave: the run ends
+    with 'no_vessels'.
     """
     from rclpy.qos import QoSProfile
     from rclpy.qos import ReliabilityPolicy
@@ -41,7 +45,7 @@ def test_a_rogue_writer_is_refused_and_a_graph_without_vessels_ends(launch, watc
     from usv_formation_msgs.msg import VesselCommand
     from usv_formation_msgs.msg import VesselState
 
-    # lost_after 1: once every node is gone, one lockstep timeout ends the run.
+    # lost_after 1: once every node is gone, one sample without commands ends the run.
     graph = launch('case1', FAR_GOAL, sim_params={'lost_after': 1, 'max_steps': 100000})
     ids = graph.formation.ids
     watcher = watch(ids)
@@ -77,26 +81,37 @@ def test_a_rogue_writer_is_refused_and_a_graph_without_vessels_ends(launch, watc
     rogue_refused = watcher.counters()['usv1'].rejected_writer
     assert 1 <= rogue_refused <= len(sent), (watcher.counters()['usv1'], len(sent))
 
-    # usv1's node restarts under its id: lockstep waits for it, and the simulator binds the
-    # new node's writer once the old one has left the topic.
-    assert set_parameter(ros_harness, node, '/simulator', 'lockstep_timeout', 60.0).successful
+    # usv1's node is replaced under its id: the new node's commands are refused while the old
+    # node's writer is there; once the old one has left, the simulator binds the new writer.
+    # The topic always has a live writer, so lockstep waits for usv1 throughout.
     old = graph.policies.pop('usv1')
+    graph.start_policies(ids=['usv1'])
+    watcher.spin_until(lambda: watcher.counters()['usv1'].rejected_writer > rogue_refused,
+                       graph)
     old._signal_group(signal.SIGINT)
     assert old.wait() == 0, old.describe()
-    graph.start_policies(ids=['usv1'])
     graph.sim.wait_for_line(r'vessel usv1: its command writer \w+ has left /usv1/cmd; '
                             r'commands bound to the next writer')
     watcher.spin_until(lambda: watcher.counters()['usv1'].commands >= before + 5, graph)
+    # A node stalled for longer than the old 1 s timeout (well within its participant's 4 s
+    # lease) is waited for: lockstep_timeout is 30 s.
+    stalled_at = watcher.step
+    graph.policies['usv2']._signal_group(signal.SIGSTOP)
+    time.sleep(1.5)
+    graph.policies['usv2']._signal_group(signal.SIGCONT)
+    watcher.spin_until(lambda: watcher.step >= stalled_at + 3, graph)
     assert [c.missing for c in watcher.counters().values()] == [0, 0, 0]
 
-    # The lost vessels need not be waited for as long as the live ones were.
-    assert set_parameter(ros_harness, node, '/simulator', 'lockstep_timeout', 0.5).successful
-    policies = list(graph.policies.values())
-    graph.policies.clear()  # their exit is the point, not a failure of the graph
-    for process in policies:
-        process._signal_group(signal.SIGINT)
-    for process in policies:
-        assert process.wait() == 0, process.describe()
+    # Only the writers' leaving can end the last waits within the safety net: usv1's at once
+    # (SIGINT), usv0's when its participant's lease runs out (SIGKILL), usv2's at once.
+    assert set_parameter(ros_harness, node, '/simulator', 'lockstep_timeout', 600.0).successful
+    policies = graph.policies
+    graph.policies = {}  # their exit is the point, not a failure of the graph
+    for vid, process in policies.items():
+        process._signal_group(signal.SIGKILL if vid == 'usv0' else signal.SIGINT)
+    for vid, process in policies.items():
+        code = process.wait()
+        assert vid == 'usv0' or code == 0, process.describe()
     watcher.spin_until(lambda: watcher.done, graph)
 
     status = watcher.sim_status
@@ -113,8 +128,9 @@ def test_a_rogue_writer_is_refused_and_a_graph_without_vessels_ends(launch, watc
     for column, vid in enumerate(ids):
         np.testing.assert_allclose(watcher.trajectory(vid, before)[:, :2],
                                    expected[:, column, :2], rtol=0, atol=1e-6, err_msg=vid)
+    # One alert for the rogue, one for the replacement node's writer before the old one left.
     mine = [a for a in alerts if a.startswith('simulator:')]
-    assert len(mine) == 1 and 'usv1' in mine[0] and 'refused' in mine[0], alerts
+    assert len(mine) == 2 and all('usv1' in a and 'refused' in a for a in mine), alerts
     assert periods == [0.0]
     assert 'run ended at step' in graph.sim.wait_for_line(r'\(no_vessels\)')
     assert graph.sim.returncode is None and graph.manager.returncode is None

@@ -8,7 +8,6 @@ them, shuts the context down and ends the process with the exit code.
 import contextlib
 import ctypes
 import os
-from pathlib import Path
 import signal
 import sys
 import time
@@ -21,16 +20,14 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
+from usv_graph import dds
 from usv_graph.parameters import one_of
 from usv_graph.parameters import ParameterError
 from usv_graph.parameters import refuse_unknown_overrides
 
 EXECUTORS = ('events', 'single')
-# The writers' heartbeat period (0.5 s) in the Fast DDS profile every node loads: a reader
-# acknowledges, or asks for a lost sample again, when a heartbeat asks.
-FASTDDS_PROFILE = Path(__file__).with_name('fastdds_profile.xml')
-FASTDDS_PROFILE_ENV = 'FASTRTPS_DEFAULT_PROFILES_FILE'
-# Three heartbeats: time to acknowledge the last samples or to repair one that was lost.
+# Three heartbeats (of 0.5 s, usv_graph/fastdds_profile.xml): time to acknowledge the last
+# samples or to repair one that was lost.
 DELIVERY_GRACE_S = 1.5
 
 
@@ -46,9 +43,10 @@ def declare_executor(declare):
 def init_ros(args=None, **kwargs):
     """``rclpy.init`` with usv_graph's Fast DDS profile; ParameterError for bad ROS arguments.
 
-    The profile (:data:`FASTDDS_PROFILE`) sets the writers' heartbeat period, unless
-    ``FASTRTPS_DEFAULT_PROFILES_FILE`` names another one. ParameterError (one line) is for
-    ROS arguments rcl cannot parse.
+    The profile (:func:`usv_graph.dds.configure`: discovery peers, participant lease, the
+    writers' heartbeat period) is used unless ``FASTRTPS_DEFAULT_PROFILES_FILE`` names one of
+    the user's own. ParameterError (one line) is for ROS arguments rcl cannot parse, and for
+    a malformed ``USV_DDS_PEERS`` or ``ROS_DOMAIN_ID``.
 
     rcl knows no ``--help`` among ``--ros-args`` and refuses a malformed ``-p`` or a
     missing params file; rclpy raises either as a pybind11 exception with a traceback.
@@ -56,7 +54,7 @@ def init_ros(args=None, **kwargs):
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
     # Read when the process's first participant is created; a profile of the user's own wins.
-    os.environ.setdefault(FASTDDS_PROFILE_ENV, str(FASTDDS_PROFILE))
+    dds.configure(domain_id=kwargs.get('domain_id'))
     try:
         rclpy.init(args=args, **kwargs)
     except _rclpy.UnknownROSArgsError as error:

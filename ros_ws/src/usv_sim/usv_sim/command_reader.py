@@ -13,7 +13,7 @@ reader owns an rcl subscription that no executor waits on and takes from it thro
   then hold up every other sample and discovery message of the process behind it;
 - a waker thread blocks on the eventfd and schedules one drain task on the node's executor
   (at most one pending at a time; both executors take tasks from other threads);
-- the drain takes up to ``_BATCH`` samples serialized, with their message info, and passes
+- the drain takes up to ``BATCH`` samples serialized, with their message info, and passes
   each writer's GID (16 bytes, the same as ``endpoint_gid`` of
   ``Node.get_publishers_info_by_topic``) and the CDR bytes to the handler, which can refuse
   a sample before paying to deserialize it; with more waiting it schedules itself again, so
@@ -33,7 +33,7 @@ _RET_OK = 0
 _RET_TAKE_FAILED = 401
 _INITIAL_CAPACITY = 1024
 # Samples taken per drain task: a flood is read in slices, other callbacks run between them.
-_BATCH = 200
+BATCH = 200
 
 
 class _Allocator(ctypes.Structure):
@@ -135,7 +135,7 @@ class WriterAwareReader:
 
     def _drain(self):
         self._drain_pending = False
-        if self.take(_BATCH) == _BATCH:
+        if self.take(BATCH) == BATCH:
             self._schedule()
 
     def matched_writers(self):

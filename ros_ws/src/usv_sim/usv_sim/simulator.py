@@ -8,8 +8,10 @@ r"""The simulator node: owns the vessels and integrates eq. (1) with the formati
 At every sample ``k`` it publishes each active vessel's ``/<id>/state`` (step ``k``), the
 simulated time on ``/clock`` (``k * sample_time``) and ``/sim/status``; it consumes
 ``/<id>/cmd``. Lockstep: sample ``k + 1`` is integrated as soon as every active vessel's
-command for ``k`` arrived, or after ``lockstep_timeout`` wall seconds (``sync_timeout`` while a
-vessel has not sent its first command yet); while it waits it republishes the states of ``k``
+command for ``k`` arrived, or was given up: a vessel whose command writer has left (its node
+stopped, or its DDS participant's lease ran out) is not waited for, a live one for at most
+``lockstep_timeout`` wall seconds (``sync_timeout`` while a vessel has not sent its first command
+yet), long enough for a CPU-starved node; while it waits it republishes the states of ``k``
 every ``resend_period`` so that a node whose subscriptions matched late still gets them.
 Realtime: one sample every ``1 / rate_factor`` wall seconds with the commands that arrived
 for the current step. A vessel without a command for a sample holds heading and speed
@@ -91,6 +93,7 @@ from usv_graph.topics import SPAWN_SERVICE
 from usv_graph.topics import START_SERVICE
 from usv_graph.topics import state_topic
 from usv_graph.topics import vessel_id_error
+from usv_sim import command_reader
 from usv_sim.command_reader import WriterAwareReader
 from usv_sim.latency import LatencyHistogram
 
@@ -179,9 +182,12 @@ class SimulatorNode(Node):
         declare('rate_factor', 1.0, 'Realtime mode: samples per wall second (1.0 = the real '
                 '1 Hz of a 1 s sample time).', check=positive,
                 float_range=(0.01, 1000.0))
-        declare('lockstep_timeout', 1.0, 'Lockstep: wall seconds to wait for the commands of '
-                'a step before the missing vessels hold heading and speed.',
-                check=positive, float_range=LOCKSTEP_TIMEOUT_RANGE)
+        declare('lockstep_timeout', 30.0, 'Lockstep: wall seconds a step waits for the '
+                'command of a vessel whose node is still there (its command writer matched) '
+                'before the vessel holds heading and speed, counted missing. A vessel whose '
+                'command writer has left (its node stopped, or its DDS participant lease ran '
+                'out) is not waited for.', check=positive,
+                float_range=LOCKSTEP_TIMEOUT_RANGE)
         declare('sync_timeout', 30.0, "Wall seconds to wait for a vessel's first command "
                 '(at the start and after a spawn) before it counts as missing.',
                 check=positive, float_range=(0.001, 3600.0))
@@ -532,6 +538,12 @@ class SimulatorNode(Node):
                 self._started = True
                 self._start_realtime_timer()
         elif self.mode == 'lockstep' and missing:
+            step = self.step
+            if all(self._writer_left(v) for v in missing):
+                if self.step == step:  # else a command taken on the way completed the step
+                    self._log_missing(missing, 'their command writers have left')
+                    self._advance()
+                return True
             timeout = (self.params.values['sync_timeout']
                        if any(not v.synced for v in missing)
                        else self.params.values['lockstep_timeout'])
@@ -540,6 +552,20 @@ class SimulatorNode(Node):
                 self._advance()
                 return True
         return False
+
+    def _writer_left(self, vessel):
+        """Return True if the vessel's bound command writer has left and sent nothing more.
+
+        Its reader then matches no writer: the node stopped (its participant said so), or its
+        participant's lease ran out (a SIGKILL, a host or link down: 4 s, set in
+        usv_graph/fastdds_profile.xml). A command that writer sent before it left may still
+        wait in the reader, so the reader is drained first. A vessel that never sent a
+        command has no bound writer and waits for ``sync_timeout`` instead.
+        """
+        if vessel.writer is None or vessel.reader.matched_writers():
+            return False
+        vessel.reader.take(command_reader.BATCH)
+        return vessel.pending is None and vessel.active
 
     def _start_realtime_timer(self):
         if self._realtime_timer is not None:

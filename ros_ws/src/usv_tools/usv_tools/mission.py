@@ -412,9 +412,11 @@ def build_parser():
     parser.add_argument('--models', default='models', help='directory of the TorchScript actors')
     parser.add_argument('--vessels', default='params/vessels.yaml', help='vessel limits YAML')
     parser.add_argument('--max-steps', type=int, default=300, help='step limit of the run')
-    parser.add_argument('--lockstep-timeout', type=float, default=1.0, metavar='S',
-                        help='lockstep: wall seconds to wait for the commands of a step before '
-                             'the missing vessels hold heading and speed (default: %(default)s)')
+    parser.add_argument('--lockstep-timeout', type=float, default=30.0, metavar='S',
+                        help='lockstep: wall seconds a step waits for the command of a vessel '
+                             'whose node is still there before the vessel holds heading and '
+                             'speed; a vessel whose node is gone is not waited for (default: '
+                             '%(default)s)')
     parser.add_argument('--fleet', action='store_true',
                         help='host every policy node in one process (usv_policy fleet)')
     parser.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')

@@ -66,7 +66,7 @@ class MissionConfig:
     storage: str = 'mcap'
     split_duration: float = 10.0
     max_steps: int = 300
-    lockstep_timeout: float = 1.0
+    lockstep_timeout: float = 30.0
     fleet: bool = False
 
 
@@ -85,7 +85,7 @@ LAUNCH_ARGUMENTS = {
     'storage': ('mcap', 'mcap or sqlite3'),
     'split_duration': ('10.0', 'wall seconds per bag file'),
     'max_steps': ('300', 'step limit of the run'),
-    'lockstep_timeout': ('1.0', 'lockstep: wall seconds to wait for the commands of a step'),
+    'lockstep_timeout': ('30.0', "lockstep: wall seconds to wait for a live vessel's command"),
     'fleet': ('false', 'true: one fleet host process for every policy node'),
 }
 
