@@ -15,7 +15,9 @@
 3. Resident memory (VmRSS) of every per-vessel process.
 4. CPU time per sample of the simulator, the manager, the policy processes and this
    benchmark's own monitor node (every run).
-5. The state of the machine around every run: the CPU time of a fixed reference workload just
+5. With ``--check-trajectory``: the largest distance (m) between a vessel's last state and the
+   offline evaluator's state of the same step (``trajectory_max_error_m``; classical only).
+6. The state of the machine around every run: the CPU time of a fixed reference workload just
    before it (``reference_cpu_ms``; the same work, so a higher figure means a slower machine)
    and the share of the run's CPU time the hypervisor stole (``steal_share``). On this shared
    2-core VM the same graph has run 3 times slower in some hours than in others, its CPU time
@@ -37,6 +39,8 @@ from types import SimpleNamespace
 import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
+# Out of reach: every run ends at its step limit.
+GOAL = (250.0, 100000.0)
 LOGS = ROOT / 'output' / 'bench_logs'
 _LEASES = []
 
@@ -170,6 +174,27 @@ class Monitor:
         self.status = msg
         self.seen.setdefault(msg.step, time.monotonic())
 
+    def watch_states(self, ids):
+        """Keep the newest /<id>/state of each of ``ids`` (as bytes: cheap per sample)."""
+        from usv_formation_msgs.msg import VesselState
+        from usv_graph.qos import STATE_QOS
+        from usv_graph.topics import state_topic
+
+        self.states = {}
+        self.state_readers = [self.node.create_subscription(
+            VesselState, state_topic(vid), lambda data, v=vid: self.states.__setitem__(v, data),
+            STATE_QOS, raw=True) for vid in ids]
+
+    def unwatch_states(self):
+        """Destroy the state readers; return ``{id: VesselState}`` of the newest states."""
+        from rclpy.serialization import deserialize_message
+        from usv_formation_msgs.msg import VesselState
+
+        for reader in self.state_readers:
+            self.node.destroy_subscription(reader)
+        self.state_readers = []
+        return {vid: deserialize_message(data, VesselState) for vid, data in self.states.items()}
+
     def close(self):
         self.executor.shutdown()
         self.node.destroy_node()
@@ -237,19 +262,47 @@ def wait_started(process, text, timeout=60.0):
     raise RuntimeError(f'{process.log} does not show {text!r}')
 
 
-def run_graph(monitor, formation_path, ids, host, mode, steps, controller, duration=None):
-    """One run; returns (status, steps per second, rss of the policy processes, CPU).
+def trajectory_error(formation_path, states, steps):
+    """Largest distance (m) of ``states`` (``{id: VesselState}``) from the evaluator's.
+
+    The offline evaluator (usv_policy.rollout.run_formation with the classical law) runs the
+    same formation towards the benchmark's goal; each vessel's state is compared with the
+    evaluator's at the state's own step (a vessel lost early is compared where it stopped).
+    """
+    import numpy as np
+    from usv_formation import classical
+    from usv_formation.formation import load_formation
+    from usv_formation.kinematics import VesselLimits
+    from usv_policy.rollout import run_formation
+
+    formation = load_formation(formation_path)
+    limits = VesselLimits.from_yaml(ROOT / 'params' / 'vessels.yaml')
+    expected = run_formation(formation, GOAL, classical.ClassicalController(formation, limits),
+                             limits, steps)
+    columns = {spec.id: i for i, spec in enumerate(formation.vessels)}
+    return max(float(np.hypot(msg.x - expected[msg.step, columns[vid], 0],
+                              msg.y - expected[msg.step, columns[vid], 1]))
+               for vid, msg in states.items())
+
+
+def run_graph(monitor, formation_path, ids, host, mode, steps, controller, duration=None,
+              sim_params=(), check_trajectory=False):
+    """One run; returns (status, steps per second, rss of the policy processes, CPU, error).
+
+    ``error`` is :func:`trajectory_error` with ``check_trajectory``, else None.
 
     CPU is the milliseconds of CPU time per sample of the simulator, the manager and the
     policy processes together, between sample 10 and the end: unlike the rate it does not
     depend on what else the machine runs, so it shows where a step's cost goes.
     """
     monitor.reset()
+    if check_trajectory:
+        monitor.watch_states(ids)
     run = Run()
     try:
         sim, manager = start_simulator_and_manager(
-            run, monitor, formation_path, 'goal:=[250.0,100000.0]', f'mode:={mode}',
-            f'max_steps:={steps}', 'rate_factor:=1.0')
+            run, monitor, formation_path, f'goal:=[{GOAL[0]},{GOAL[1]}]', f'mode:={mode}',
+            f'max_steps:={steps}', 'rate_factor:=1.0', *sim_params)
         policies = []
         if host == 'fleet':
             policies.append(run.start('usv_policy', 'fleet', '--ros-args', '-p',
@@ -278,7 +331,14 @@ def run_graph(monitor, formation_path, ids, host, mode, steps, controller, durat
         if monitor.status.step - first < 10:
             raise RuntimeError(f'the monitor saw only samples {sorted(seen)} of the run')
         rate = (monitor.status.step - first) / max(seen[monitor.status.step] - seen[first], 1e-9)
-        return monitor.status, rate, memory, cpu
+        error = None
+        if check_trajectory:
+            # The last sample's states come in the burst of its status; nothing follows them.
+            settle = time.monotonic() + 1.0
+            monitor.spin_until(lambda: time.monotonic() > settle and all(
+                v in monitor.states for v in ids), 10.0)
+            error = trajectory_error(formation_path, monitor.unwatch_states(), steps)
+        return monitor.status, rate, memory, cpu, error
     finally:
         run.stop()
 
@@ -294,8 +354,17 @@ def main():
                         help='comma-separated formation files to run in lockstep as well')
     parser.add_argument('--controller', default='classical', choices=('classical', 'ddpg'),
                         help='controller of every policy node (ddpg: the actors in models/)')
+    parser.add_argument('--hosts', default='processes,fleet',
+                        help='lockstep hosts to run: processes (one per vessel), fleet')
+    parser.add_argument('--sim-param', action='append', default=[], metavar='NAME:=VALUE',
+                        help='an extra simulator parameter of every run (repeatable)')
+    parser.add_argument('--check-trajectory', action='store_true',
+                        help="compare each lockstep run's last states with the offline "
+                        "evaluator's (classical controller)")
     parser.add_argument('--out', default=str(ROOT / 'output' / 'bench_graph.json'))
     args = parser.parse_args()
+    if args.check_trajectory and args.controller != 'classical':
+        parser.error('--check-trajectory compares with the classical evaluator')
     lease_ros_domain('bench_graph')
     monitor = Monitor()
     result = {'machine': {'cpus': os.cpu_count(), 'platform': platform.platform(),
@@ -311,12 +380,14 @@ def main():
     for name in (n for n in args.formations.split(',') if n):
         vessels = yaml.safe_load((ROOT / name).read_text())['vessels']
         runs.append((ROOT / name, [vessel['id'] for vessel in vessels]))
+    result['sim_params'] = args.sim_param
     for path, ids in runs:
-        for host in ('processes', 'fleet'):
+        for host in (h for h in args.hosts.split(',') if h):
             reference = reference_cpu_ms()
             ticks = cpu_ticks()
-            status, rate, memory, cpu = run_graph(monitor, path, ids, host, 'lockstep',
-                                                  args.steps, args.controller)
+            status, rate, memory, cpu, error = run_graph(
+                monitor, path, ids, host, 'lockstep', args.steps, args.controller,
+                sim_params=args.sim_param, check_trajectory=args.check_trajectory)
             missing = sum(c.missing for c in status.vessels)
             entry = {'formation': path.stem, 'vessels': len(ids), 'host': host,
                      'steps': status.step,
@@ -324,6 +395,8 @@ def main():
                      'rss_mb_per_process': [round(m, 1) for m in memory],
                      'cpu_ms_per_step': cpu, 'reference_cpu_ms': reference,
                      'steal_share': steal_share(ticks)}
+            if error is not None:
+                entry['trajectory_max_error_m'] = error
             result['lockstep'].append(entry)
             print(json.dumps(entry), flush=True)
     if args.duration > 0:
@@ -331,9 +404,9 @@ def main():
         steps = int(args.duration)
         reference = reference_cpu_ms()
         ticks = cpu_ticks()
-        status, _, memory, cpu = run_graph(monitor, case3, [f'usv{i}' for i in range(6)],
-                                           'processes', 'realtime', steps, args.controller,
-                                           args.duration)
+        status, _, memory, cpu, _ = run_graph(monitor, case3, [f'usv{i}' for i in range(6)],
+                                              'processes', 'realtime', steps, args.controller,
+                                              args.duration)
         result['realtime'] = {
             'formation': 'case3', 'rate_factor': 1.0, 'duration_s': args.duration,
             'steps': status.step, 'latency_p50_ms': status.latency_p50_ms,
