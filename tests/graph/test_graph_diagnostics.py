@@ -4,6 +4,7 @@ import signal
 
 from graph_harness import call
 from graph_harness import have_models
+from graph_harness import set_parameter
 import pytest
 
 pytestmark = pytest.mark.ros
@@ -54,12 +55,12 @@ def level(status):
 
 def test_every_node_reports_and_a_lost_follower_shows_as_error_and_its_followers_warn(
         launch, watch, processes, ros_harness, tmp_path):
-    # arrow7: usv1 leads usv3 (left) and usv5 (right). Killed, usv1 is lost 3 samples after
-    # its participant's lease (4 s) runs out and its command writer leaves; the simulator goes
-    # on publishing its state until then, but its plans stop, so its followers (the DDPG
-    # actors observe the plans) send safe commands until the manager re-attaches them (usv3
-    # to usv0's free left side, usv5 behind usv3): the readings of those seconds show them
-    # WARN.
+    # arrow7: usv1 leads usv3 (left) and usv5 (right). Killed, usv1 is lost after 3 samples
+    # of 1 s (the lockstep timeout below, shorter than its participant's 8 s lease); the
+    # simulator goes on publishing its state until then, but its plans stop, so its
+    # followers (the DDPG actors observe the plans) send safe commands until the manager
+    # re-attaches them (usv3 to usv0's free left side, usv5 behind usv3): the readings of
+    # those seconds show them WARN.
     if not have_models():
         pytest.skip('the trained actors (models/*.pt) are not present')
     graph = launch('arrow7', FAR_GOAL, controller='ddpg',
@@ -109,6 +110,9 @@ def test_every_node_reports_and_a_lost_follower_shows_as_error_and_its_followers
     usv6 = {v.key: v.value for v in diagnostics.newest(mark, 'usv6/follower: policy').values}
     assert 0 < int(usv6['followed_samples_kept']) <= 100, usv6
 
+    # The survivors need not wait for the dead vessel's lease to run out.
+    assert set_parameter(ros_harness, watcher.node, '/simulator', 'lockstep_timeout',
+                         1.0).successful
     victim = graph.policies.pop('usv1')
     victim._signal_group(signal.SIGKILL)
     victim.wait()

@@ -93,7 +93,7 @@ def test_a_rogue_writer_is_refused_and_a_graph_without_vessels_ends(launch, watc
     graph.sim.wait_for_line(r'vessel usv1: its command writer \w+ has left /usv1/cmd; '
                             r'commands bound to the next writer')
     watcher.spin_until(lambda: watcher.counters()['usv1'].commands >= before + 5, graph)
-    # A node stalled for longer than the old 1 s timeout (well within its participant's 4 s
+    # A node stalled for longer than the old 1 s timeout (well within its participant's 8 s
     # lease) is waited for: lockstep_timeout is 30 s.
     stalled_at = watcher.step
     graph.policies['usv2']._signal_group(signal.SIGSTOP)
@@ -102,8 +102,8 @@ def test_a_rogue_writer_is_refused_and_a_graph_without_vessels_ends(launch, watc
     watcher.spin_until(lambda: watcher.step >= stalled_at + 3, graph)
     assert [c.missing for c in watcher.counters().values()] == [0, 0, 0]
 
-    # Only the writers' leaving can end the last waits within the safety net: usv1's at once
-    # (SIGINT), usv0's when its participant's lease runs out (SIGKILL), usv2's at once.
+    # Only the writers' leaving can end the last waits within the safety net: usv1's and usv2's
+    # at once (SIGINT), usv0's when its participant's lease (8 s) runs out (SIGKILL).
     assert set_parameter(ros_harness, node, '/simulator', 'lockstep_timeout', 600.0).successful
     policies = graph.policies
     graph.policies = {}  # their exit is the point, not a failure of the graph

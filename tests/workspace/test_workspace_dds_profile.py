@@ -26,7 +26,7 @@ def test_the_default_profile_lists_every_participant_id_of_localhost_for_the_dom
     assert peers_of(path) == [('127.0.0.1', 9160 + 2 * i) for i in range(120)]
     root = ElementTree.parse(path).getroot()
     lease = root.find(f'.//{NAMESPACE}leaseDuration/{NAMESPACE}sec').text
-    assert lease == '4'
+    assert lease == '8'
 
 
 def test_peers_hosts_counts_and_a_child_on_another_domain():

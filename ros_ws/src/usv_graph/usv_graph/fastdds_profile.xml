@@ -9,13 +9,14 @@
       <builtin>
         <!-- A participant that is gone without saying so (SIGKILL, a host or a radio link
              down) is removed, with its writers, when its lease runs out: the simulator then
-             stops waiting for that vessel's commands. 4 s with an announcement every 1 s:
-             three announcements in a row may be lost, or the announcing thread (C++, no GIL)
-             starved for 3 s, before a live participant is dropped by mistake. Fast DDS's
-             defaults are 20 s and 3 s. -->
+             stops waiting for that vessel's commands. 8 s with an announcement every 2 s:
+             three announcements in a row may be lost, or a participant's threads starved for
+             6 s, before a live participant is dropped by mistake (on a 2-core host at a load
+             average of 60, a 4 s lease left two of 48 nodes without the manager's data for
+             good). Fast DDS's defaults are 20 s and 3 s. -->
         <discovery_config>
-          <leaseDuration><sec>4</sec><nanosec>0</nanosec></leaseDuration>
-          <leaseAnnouncement><sec>1</sec><nanosec>0</nanosec></leaseAnnouncement>
+          <leaseDuration><sec>8</sec><nanosec>0</nanosec></leaseDuration>
+          <leaseAnnouncement><sec>2</sec><nanosec>0</nanosec></leaseAnnouncement>
         </discovery_config>
         <!-- The participant announces itself to every unicast discovery port listed here (one
              per participant id of each peer host), at start and with every announcement, so

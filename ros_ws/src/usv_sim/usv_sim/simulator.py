@@ -557,7 +557,7 @@ class SimulatorNode(Node):
         """Return True if the vessel's bound command writer has left and sent nothing more.
 
         Its reader then matches no writer: the node stopped (its participant said so), or its
-        participant's lease ran out (a SIGKILL, a host or link down: 4 s, set in
+        participant's lease ran out (a SIGKILL, a host or link down: 8 s, set in
         usv_graph/fastdds_profile.xml). A command that writer sent before it left may still
         wait in the reader, so the reader is drained first. A vessel that never sent a
         command has no bound writer and waits for ``sync_timeout`` instead.
