@@ -56,10 +56,11 @@ def level(status):
 def test_every_node_reports_and_a_lost_follower_shows_as_error_and_its_followers_warn(
         launch, watch, processes, ros_harness, tmp_path):
     # arrow7: usv1 leads usv3 (left) and usv5 (right). Killed, usv1 is lost after 3 samples
-    # of 1 s (the lockstep timeout below); the simulator goes on publishing its state until
-    # then, but its plans stop, so its followers (the DDPG actors observe the plans) send
-    # safe commands until the manager re-attaches them (usv3 to usv0's free left side, usv5
-    # behind usv3): the readings of those seconds show them WARN.
+    # of 1 s (the lockstep timeout below, shorter than its participant's 8 s lease); the
+    # simulator goes on publishing its state until then, but its plans stop, so its
+    # followers (the DDPG actors observe the plans) send safe commands until the manager
+    # re-attaches them (usv3 to usv0's free left side, usv5 behind usv3): the readings of
+    # those seconds show them WARN.
     if not have_models():
         pytest.skip('the trained actors (models/*.pt) are not present')
     graph = launch('arrow7', FAR_GOAL, controller='ddpg',
@@ -109,7 +110,7 @@ def test_every_node_reports_and_a_lost_follower_shows_as_error_and_its_followers
     usv6 = {v.key: v.value for v in diagnostics.newest(mark, 'usv6/follower: policy').values}
     assert 0 < int(usv6['followed_samples_kept']) <= 100, usv6
 
-    # The survivors must not wait the harness's 5 s per step for the dead vessel.
+    # The survivors need not wait for the dead vessel's lease to run out.
     assert set_parameter(ros_harness, watcher.node, '/simulator', 'lockstep_timeout',
                          1.0).successful
     victim = graph.policies.pop('usv1')
