@@ -21,6 +21,7 @@ whose layout does not match the observation it would be fed.
 """
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -50,22 +51,22 @@ class ObservationLayout:
     version: int
     fields: tuple
 
-    @property
+    @cached_property
     def size(self):
         """Number of entries."""
         return len(self.fields)
 
-    @property
+    @cached_property
     def plan_horizon(self):
         """How many of the leader's coming turn commands enter the observation (0: none)."""
         return sum(name.startswith('leader_plan_') for name in self.fields)
 
-    @property
+    @cached_property
     def followed_plan_horizon(self):
         """How many of the followed vessel's coming turn commands are observed (0: none)."""
         return sum(name.startswith('followed_plan_') for name in self.fields)
 
-    @property
+    @cached_property
     def observes_slot(self):
         """Whether the follower's required distance and formation angle are observed."""
         return 'required_distance_m' in self.fields
@@ -263,8 +264,11 @@ def follower_observation(state_n, state_m, side, distance_req, angle_req, format
             (cos_n * offset_x + sin_n * offset_y) / distance_req,
             (-sin_n * offset_x + cos_n * offset_y) / distance_req,
         ]
+    # Plans are blocks of entries: (first column, (..., n) array).
+    blocks = []
     if layout.plan_horizon:
-        columns += list(np.moveaxis(leader_plan, -1, 0))
+        blocks.append((len(columns), leader_plan))
+        columns += [None] * layout.plan_horizon
     if layout.observes_slot:
         columns += [np.asarray(distance_req, dtype=float), np.asarray(angle_req, dtype=float)]
     if layout.followed_plan_horizon:
@@ -276,14 +280,19 @@ def follower_observation(state_n, state_m, side, distance_req, angle_req, format
             raise ValueError(f'follower layout {layout.name!r} observes '
                              f'{layout.followed_plan_horizon} entries of the followed '
                              f"vessel's plan, got an array of shape {followed_own_plan.shape}")
-        columns += list(np.moveaxis(followed_own_plan, -1, 0))
-    shapes = {np.shape(column) for column in columns}
-    if len(shapes) > 1:
-        # Broadcasting costs more than the whole observation of one vessel (a policy node's
-        # case), so only mixed shapes pay for it.
-        shape = np.broadcast_shapes(*shapes)
-        columns = [np.broadcast_to(column, shape) for column in columns]
-    return np.stack(columns, axis=-1)
+        blocks.append((len(columns), followed_own_plan))
+        columns += [None] * layout.followed_plan_horizon
+    # Written into one array, broadcast by the assignments: np.stack of 29 columns costs more
+    # than the whole observation of one vessel (a policy node's case).
+    shape = np.broadcast(*(column for column in columns if column is not None),
+                         *(block[..., 0] for _, block in blocks)).shape
+    observation = np.empty(shape + (layout.size,))
+    for i, column in enumerate(columns):
+        if column is not None:
+            observation[..., i] = column
+    for first, block in blocks:
+        observation[..., first:first + block.shape[-1]] = block
+    return observation
 
 
 def leader_plan(turn_rate_of, leader_state, limits, horizon=PLAN_HORIZON):

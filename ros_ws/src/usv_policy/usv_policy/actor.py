@@ -178,8 +178,61 @@ def expected_bounds(role, limits):
     return [limits.follower_accel_max, limits.follower_turn_rate_max]
 
 
+class InvariantStack:
+    """The Linear/ReLU/tanh stack of a model file's tensors: each row's bits whatever the batch.
+
+    ``torch.addmm`` on a batch hands BLAS one matrix product, whose blocking (so the float32
+    summation order, so the last bits of an action) depends on the batch size: on a 48-row
+    batch some rows differ from the same observations run alone. ``torch.baddbmm`` with the
+    weight broadcast over the batch runs one single-row product per row, the product a
+    single observation gets from the shipped file's own ``forward``; a layer of one output
+    (the leader's last) gets its bits from a matrix-vector product, which ``baddbmm`` does not
+    reproduce, so it runs one ``addmv`` per row. A fleet host's batch thus gives every vessel
+    the action its own policy node computes, bit for bit, and a single row what the shipped
+    file gives (``tests/policy/test_batch_inference.py``). Plain torch calls, not
+    TorchScript: for a single row the interpreter costs more than the calls it saves.
+    """
+
+    def __init__(self, state, bound):
+        """``state``: ``obs_scale`` and ``net.<i>.weight`` / ``bias``; ``bound``: the output's."""
+        linear = sorted({int(key.split('.')[1]) for key in state if key.startswith('net.')})
+        self.layers = []
+        for i in linear:
+            weight = state[f'net.{i}.weight'].detach()
+            bias = state[f'net.{i}.bias'].detach()
+            if weight.shape[0] == 1:
+                self.layers.append((True, weight, bias))
+            else:
+                # (1, in, out) view of the (out, in) weight: the layout the shipped forward
+                # hands BLAS.
+                self.layers.append((False, weight.t().unsqueeze(0), bias.reshape(1, 1, -1)))
+        self.obs_scale = state['obs_scale'].detach()
+        self.bound = torch.as_tensor(bound, dtype=torch.float32)
+
+    def __call__(self, obs):
+        """Raw observations ``(B, D)`` float32 -> outputs ``(B, out)`` float32."""
+        rows = obs.shape[0]
+        hidden = (obs * self.obs_scale).unsqueeze(1)
+        last = len(self.layers) - 1
+        for i, (single_output, weight, bias) in enumerate(self.layers):
+            if single_output:
+                hidden = torch.stack([torch.addmv(bias, weight, row) for row in hidden[:, 0]])
+                hidden = hidden.unsqueeze(1)
+            elif rows > 1:
+                hidden = torch.baddbmm(bias.expand(rows, -1, -1), hidden,
+                                       weight.expand(rows, -1, -1))
+            else:
+                hidden = torch.baddbmm(bias, hidden, weight)
+            if i < last:
+                hidden = torch.relu_(hidden)
+        return torch.tanh_(hidden.squeeze(1)).mul_(self.bound)
+
+
 class Actor:
     """A loaded, validated actor: ``actor(observation) -> physical action`` (numpy).
+
+    The file's tensors run as :class:`InvariantStack` objects, so that a batch of
+    observations gives each row the bits it gets alone.
 
     Attributes:
         role, path, metadata, layout (:class:`usv_formation.mdp.ObservationLayout`),
@@ -197,22 +250,60 @@ class Actor:
         self.module = module
         self.action_max = [float(action['max']) for action in metadata['actions']]
         self.ease_out_s = float(metadata.get(EASE_OUT_FIELD, 0.0))
+        actor, predictor = split_state_dict(module.state_dict())
+        self._actor = InvariantStack(actor, actor['action_bound'])
+        # A PlanPredictor's bound is a plain attribute of the scripted module, not a tensor.
+        self._predictor = (InvariantStack(predictor, module.predictor.bound)
+                           if predictor else None)
+
+    def check_against_module(self, rows=8):
+        """Raise :class:`ActorMetadataError` unless the stacks compute the file's ``forward``.
+
+        The stacks read the file's tensors; a module whose code is not the Linear/ReLU/tanh
+        stack they assume (another exporter's) is refused rather than run wrongly.
+        """
+        probe = np.random.default_rng(0).normal(size=(rows, self.layout.size))
+        obs = torch.from_numpy(probe.astype(np.float32))
+        with torch.no_grad():
+            expected = [self.module(obs).numpy()]
+            if self._predictor is not None:
+                expected.append(self.module.plan(obs).numpy())
+        found = self.evaluate(probe, plan=self._predictor is not None)
+        for name, want, got in zip(('forward', 'plan'), expected, found):
+            if not np.allclose(got, want, rtol=1e-5, atol=1e-6):
+                raise ActorMetadataError(
+                    f'{self.path}: its {name} is not the Linear/ReLU/tanh stack of its '
+                    'tensors that the loader runs')
 
     def __call__(self, observation):
         """``(D,)`` or ``(B, D)`` raw observation -> ``(A,)`` or ``(B, A)`` float64 action."""
+        return self.evaluate(observation)[0]
+
+    def plan(self, observation):
+        """Return the vessel's predicted turn commands at its next samples (rad/s)."""
+        return self.evaluate(observation, action=False, plan=True)[1]
+
+    def evaluate(self, observation, action=True, plan=False):
+        """Return ``(action, plan)`` float64 for ``(D,)`` or ``(B, D)`` raw observations.
+
+        Each is ``None`` unless asked; one conversion of the observation serves both.
+        """
         observation = np.asarray(observation, dtype=np.float32)
         if observation.shape[-1] != self.layout.size:
             raise ValueError(f'{self.path}: observation has {observation.shape[-1]} entries, '
                              f'layout {self.layout.name!r} has {self.layout.size}')
-        with torch.no_grad():
-            action = self.module(torch.from_numpy(observation))
-        return action.numpy().astype(np.float64)
-
-    def plan(self, observation):
-        """Return the vessel's predicted turn commands at its next samples (rad/s)."""
-        with torch.no_grad():
-            plan = self.module.plan(torch.from_numpy(np.asarray(observation, np.float32)))
-        return plan.numpy().astype(np.float64)
+        rows = torch.from_numpy(observation.reshape(-1, self.layout.size))
+        shape = observation.shape[:-1]
+        outputs = []
+        for wanted, stack in ((action, self._actor), (plan, self._predictor)):
+            if not wanted:
+                outputs.append(None)
+                continue
+            if stack is None:
+                raise ValueError(f'{self.path}: this model predicts no plan')
+            out = stack(rows).numpy().astype(np.float64)
+            outputs.append(out.reshape(shape + out.shape[-1:]))
+        return tuple(outputs)
 
 
 def _mismatch(path, field, found, expected):
@@ -304,11 +395,14 @@ def load_actor(models_dir, role, follower_layout, limits):
         raise ActorMetadataError(f'{path}: layout {layout.name!r} needs a model that '
                                  'predicts its own turn commands (a plan method); this one '
                                  'has none')
-    # One thread wherever an actor runs: a batch-1 forward pass gains nothing from more, and
-    # the float32 summation order (so the last bits of an action) depends on the thread
-    # count; with one thread the offline evaluator and the node graph are bit-identical.
+    # One thread wherever an actor runs: a row's product gains nothing from more, and the
+    # float32 summation order (so the last bits of an action) depends on the thread count;
+    # with one thread the offline evaluator, the policy nodes and a fleet host's batches
+    # are bit-identical.
     torch.set_num_threads(1)
-    return Actor(path, metadata, layout, module)
+    actor = Actor(path, metadata, layout, module)
+    actor.check_against_module()
+    return actor
 
 
 def load_actors(models_dir, follower_layout, limits):

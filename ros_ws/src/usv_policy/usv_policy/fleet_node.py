@@ -11,8 +11,12 @@ executor (``executor``: ``events``, the default, or ``single``; see
 :func:`usv_graph.node_runner.declare_executor`). The vessels are those of ``formation`` or
 the ids in ``vessel_ids`` (optionally with ``follow``, one entry per id, for vessels that
 join).
+With ``controller:=ddpg`` the hosted followers' commands are computed in batches
+(:class:`FollowerBatcher`): one actor call per role for every follower ready at once.
 Per-vessel processes (``leader`` / ``follower``) remain the onboard deployment.
 """
+
+import time
 
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -22,6 +26,7 @@ from usv_formation.formation import load_formation
 from usv_graph import diagnostics
 from usv_graph.node_runner import declare_executor
 from usv_graph.node_runner import run_node
+from usv_graph.node_runner import steady_timer
 from usv_graph.parameters import ParameterError
 from usv_graph.parameters import positive
 from usv_graph.parameters import ValidatedParameters
@@ -33,6 +38,96 @@ from usv_policy.leader_node import LeaderNode
 
 # Settings handed to every hosted policy node (see usv_policy.policy_node).
 _FORWARDED = ('controller', 'models_dir', 'vessels', 'stale_after', 'pair_timeout')
+
+
+class FollowerBatcher:
+    """Answers the hosted DDPG followers' ready steps together: one actor call per role.
+
+    A follower's command of step k needs its own state k, the followed state k and the
+    followed vessel's command of step k - 1 (the plan), all of which are in before any
+    command of step k is sent, so the followers of one step are ready together. A hosted
+    node hands the inputs of a ready step to :meth:`submit` instead of calling its actor;
+    the batch is answered (:meth:`flush`) once every hosted node that takes part has its
+    step handed over or answered, or else as soon as the executor has run the callbacks
+    that were waiting (a zero-period timer: the events executor runs it after them), so
+    that a node waiting for late data (up to its ``pair_timeout``) holds up no other. Each
+    command equals the one the node computes alone, bit for bit
+    (:meth:`usv_policy.policy_node.VesselController.follower_commands`), and a node flushes
+    the batch before it handles anything else (``PolicyNode._settle``): waits, timeouts,
+    republished states and safe commands go as without batching.
+    """
+
+    def __init__(self, host):
+        self.nodes = []
+        self.batches = 0
+        self.commands = 0
+        self.cpu_s = 0.0
+        self._inputs = []
+        # Nodes before this index are settled for step _cursor_step: between flushes a node
+        # only goes from waiting to settled, so each submit checks the rest of the list only.
+        self._cursor = 0
+        self._cursor_step = None
+        self._timer = steady_timer(host, 0.0, self.flush)
+        self._timer.cancel()
+
+    def submit(self, node, inputs):
+        """Hold ``node``'s ready step (``policy_node.FollowerInputs``); answer when all are in."""
+        self._inputs.append((node, inputs))
+        if inputs.step != self._cursor_step:
+            self._cursor, self._cursor_step = 0, inputs.step
+        nodes = self.nodes
+        while self._cursor < len(nodes) and self._settled(nodes[self._cursor], inputs.step):
+            self._cursor += 1
+        if self._cursor == len(nodes):
+            self.flush()
+        elif self._timer.is_canceled():
+            self._timer.reset()
+
+    @staticmethod
+    def _settled(node, step):
+        # A node that has answered no step and has no state is not in the run (yet).
+        return (node.pending is not None or node.answered >= step
+                or (node.answered < 0 and not node.own))
+
+    def flush(self):
+        """Answer every held step: its role's actor once for all, then each node sends."""
+        self._timer.cancel()
+        self._cursor, self._cursor_step = 0, None
+        held, self._inputs = self._inputs, []
+        if not held:
+            return
+        started = time.thread_time()
+        by_role = {}
+        for node, inputs in held:
+            by_role.setdefault(inputs.role, []).append((node, inputs))
+        for role, group in by_role.items():
+            controller = group[0][0].controller
+            try:
+                answers = controller.follower_commands(role, [inputs for _, inputs in group])
+            except (ValueError, RuntimeError):
+                # Each alone, so that only the node at fault gets the error as its reason.
+                answers = [None] * len(group)
+            for (node, inputs), answer in zip(group, answers):
+                reason = None
+                if answer is None:
+                    answer, reason = _command_alone(node.controller, inputs)
+                node.finish(inputs.step, inputs.stamp, role, inputs.own, answer[0], answer[1],
+                            inputs.received, answer[2], reason)
+        self.batches += 1
+        self.commands += len(held)
+        self.cpu_s += time.thread_time() - started
+
+
+def _command_alone(controller, inputs):
+    """``((accel, turn_rate, own_plan), reason)`` of one follower, as its node computes it."""
+    own_plan = [] if controller.followed_plan_horizon else None
+    try:
+        accel, turn_rate = controller.command(
+            inputs.role, inputs.own, inputs.followed, None, None, inputs.slot,
+            inputs.leader_plan, inputs.followed_own_plan, own_plan)
+    except (ValueError, RuntimeError) as error:
+        return (None, None, None), f'controller failed: {error}'
+    return (accel, turn_rate, own_plan), None
 
 
 class FleetNode(Node):
@@ -90,6 +185,8 @@ class FleetNode(Node):
         true and its clock follows /clock as before).
         """
         shared = SharedSubscriptions(self)
+        self.batcher = (FollowerBatcher(self)
+                        if self.get_parameter('controller').value == 'ddpg' else None)
         nodes = []
         for vid, is_leader, follow in self.vessels:
             overrides = self.forwarded + [Parameter('vessel_id', value=vid)]
@@ -97,10 +194,12 @@ class FleetNode(Node):
                 overrides.append(Parameter('follow', value=follow))
             node_class = LeaderNode if is_leader else FollowerNode
             node = node_class(namespace=f'/{vid}', parameter_overrides=overrides,
-                              shared_subscriptions=shared)
+                              shared_subscriptions=shared, batcher=self.batcher)
             node._time_source.detach_node()
             self._time_source.attach_clock(node.get_clock())
             nodes.append(node)
+        if self.batcher is not None:
+            self.batcher.nodes = nodes
         self._diagnostics = diagnostics.Diagnostics(
             self, lambda change, seconds: self.diagnostic_statuses(nodes, change, seconds))
         executor = self.get_parameter('executor').value
@@ -110,10 +209,14 @@ class FleetNode(Node):
 
     def diagnostic_statuses(self, nodes, change, seconds):
         """``/diagnostics`` of the host and of every hosted policy node, in one array."""
+        batcher = self.batcher
+        counts = {} if batcher is None else {
+            'batches': batcher.batches, 'batched_commands': batcher.commands,
+            'batch_cpu_s': round(batcher.cpu_s, 6)}
         host = diagnostics.make_status(
             self, 'host', diagnostics.OK, f'hosting {len(nodes)} policy nodes',
             vessels=[node.vessel_id for node in nodes],
-            executor=self.get_parameter('executor').value)
+            executor=self.get_parameter('executor').value, **counts)
         return [host] + [status for node in nodes
                          for status in node.diagnostic_statuses(change, seconds)]
 

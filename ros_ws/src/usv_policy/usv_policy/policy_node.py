@@ -54,6 +54,7 @@ with another state (not a republish), means a restarted simulator; the node forg
 run's samples and answers the new run from there.
 """
 
+from collections import namedtuple
 import math
 import time
 
@@ -111,6 +112,11 @@ _WARM_UP_CALLS = 3
 # Samples of the followed vessel kept ahead of the node's own: a node whose own states stopped
 # (its vessel lost or removed while the node runs on) would otherwise keep every later one.
 _KEPT_AHEAD = 100
+
+# What a DDPG follower's command of ``step`` is computed from (VesselController.command's
+# inputs), and ``received``: the leader plan it forwards.
+FollowerInputs = namedtuple('FollowerInputs', 'step stamp role own followed slot leader_plan '
+                            'followed_own_plan received')
 
 
 class VesselController:
@@ -194,6 +200,25 @@ class VesselController:
             self.limits)
         return float(accel), float(turn_rate)
 
+    def follower_commands(self, role, inputs):
+        """``[(accel, turn_rate, own_plan)]``: DDPG followers of ``role``, one actor call.
+
+        ``inputs``: :data:`FollowerInputs` of followers of ``role``; each answer is bit for
+        bit :meth:`command`'s for the same inputs (``own_plan`` as there: ``[prediction]``
+        for layouts that send one, else ``None``).
+        """
+        from usv_policy.rollout import follower_actions
+
+        plan = bool(self.followed_plan_horizon)
+        actions, plans = follower_actions(
+            self.actor(role), role, np.array([i.own for i in inputs]),
+            np.array([i.followed for i in inputs]), np.array([i.slot[0] for i in inputs]),
+            np.array([i.slot[1] for i in inputs]), self.limits, self.follower_layout,
+            np.array([i.leader_plan for i in inputs]) if self.plan_horizon else None,
+            np.array([i.followed_own_plan for i in inputs]) if plan else None, plan)
+        return [(float(action[0]), float(action[1]), [plans[row]] if plan else None)
+                for row, action in enumerate(actions)]
+
     def leader_plan(self, own, goal):
         """Return the leader's turn commands from this sample on (``mdp.LeaderPlanner``).
 
@@ -242,12 +267,17 @@ class PolicyNode(Node):
 
     join_as_leader = False
 
-    def __init__(self, node_name, shared_subscriptions=None, **kwargs):
+    def __init__(self, node_name, shared_subscriptions=None, batcher=None, **kwargs):
         kwargs.setdefault('parameter_overrides', []).append(
             Parameter('use_sim_time', value=True))
         super().__init__(node_name, **kwargs)
         # A fleet host passes the readers it shares among its nodes.
         self._shared = shared_subscriptions or SharedSubscriptions(self)
+        # A fleet host's batcher answers its followers' ready steps with one actor call per
+        # role (usv_policy.fleet_node.FollowerBatcher); alone, the node answers at once.
+        self._batcher = batcher
+        # The step handed to the batcher and not answered yet.
+        self.pending = None
         params = ValidatedParameters(self, self._on_parameters_changed)
         declare = params.declare
         declare('vessel_id', '', 'Vessel id (e.g. usv1); empty: the last part of the node '
@@ -451,6 +481,7 @@ class PolicyNode(Node):
 
     # --- assignment ---------------------------------------------------------------------------
     def _on_assignment(self, msg):
+        self._settle()
         if msg.id != self.vessel_id or msg == self.assignment:
             return
         error = assignment_error(msg)
@@ -514,6 +545,7 @@ class PolicyNode(Node):
 
     # --- samples -> commands ------------------------------------------------------------------
     def _on_own_state(self, msg):
+        self._settle()
         if msg.id != self.vessel_id:
             return
         state = state_array(msg)
@@ -546,6 +578,7 @@ class PolicyNode(Node):
             _forget_after(store, step)
 
     def _on_followed_state(self, msg):
+        self._settle()
         if msg.id != self.follow_id:
             return
         _forget_after(self.followed, msg.step)
@@ -555,6 +588,7 @@ class PolicyNode(Node):
             self._answer(msg.step)
 
     def _on_followed_command(self, msg):
+        self._settle()
         if msg.id != self.follow_id:
             return
         _forget_after(self.plans, msg.step)
@@ -623,6 +657,7 @@ class PolicyNode(Node):
         return window, None
 
     def _on_pair_timeout(self):
+        self._settle()
         if self._awaiting_first_followed_state():
             return  # the timer fires again after pair_timeout
         self._pair_timer.cancel()
@@ -638,6 +673,15 @@ class PolicyNode(Node):
         if self._first_wait_started is None:
             self._first_wait_started = now
         return now - self._first_wait_started < self.params.values['first_state_timeout']
+
+    def _settle(self):
+        """Answer a step the batcher holds before anything else of this node happens.
+
+        Each answer then comes from the node's data as they were when it was ready, and
+        every later event sees it sent, as without a batcher.
+        """
+        if self.pending is not None:
+            self._batcher.flush()
 
     def _answer(self, step, timed_out=False):
         assignment = self.assignment
@@ -685,6 +729,12 @@ class PolicyNode(Node):
             if reason is None and self.controller.followed_plan_horizon:
                 ahead, reason = self._followed_own_plan(step, timed_out, plan)
                 own_plan = []
+        if reason is None and role != LEADER and self._batcher is not None:
+            self.pending = step
+            self._batcher.submit(self, FollowerInputs(step, stamp, role, own, followed, slot,
+                                                      plan, ahead, received))
+            return
+        accel = turn_rate = None
         if reason is None:
             try:
                 accel, turn_rate = self.controller.command(role, own, followed, previous, goal,
@@ -693,6 +743,15 @@ class PolicyNode(Node):
                     received = (step, self.controller.leader_plan(own, goal))
             except (ValueError, RuntimeError) as error:
                 reason = f'controller failed: {error}'
+        self.finish(step, stamp, role, own, accel, turn_rate, received, own_plan, reason)
+
+    def finish(self, step, stamp, role, own, accel, turn_rate, received, own_plan, reason):
+        """Check the controller's answer of ``step`` and send it, or the safe command.
+
+        ``reason``: why there is no answer (``None``: ``accel``, ``turn_rate`` and, for
+        layouts that send one, ``own_plan`` ``[prediction]`` are the controller's).
+        """
+        self.pending = None
         if reason is None and not (math.isfinite(accel) and math.isfinite(turn_rate)):
             reason = 'controller gave a non-finite action'
         if reason is None and own_plan and not np.isfinite(own_plan[0]).all():

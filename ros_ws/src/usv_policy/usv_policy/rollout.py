@@ -54,14 +54,30 @@ def vessel_command(actor, role, own_state, followed_state=None, goal=None, slot=
         return 0.0, float(mdp.escape_turning_circle(turn_rate, own_state, goal[0], goal[1],
                                                     actor.action_max[0], limits.sample_time))
     distance, angle = slot
+    action, plan = follower_actions(actor, role, own_state, followed_state, distance, angle,
+                                    limits, follower_layout, leader_plan, followed_own_plan,
+                                    own_plan is not None)
+    if own_plan is not None:
+        own_plan.append(plan)
+    return float(action[0]), float(action[1])
+
+
+def follower_actions(actor, role, own_state, followed_state, distance, angle, limits,
+                     follower_layout, leader_plan=None, followed_own_plan=None, plan=False):
+    """Return ``(action, plan)`` of one follower or a batch: states ``(4,)`` or ``(B, 4)``.
+
+    The observations (:func:`usv_formation.mdp.follower_observation`, ``distance`` and
+    ``angle`` scalars or ``(B,)``, the plans ``(H,)`` or ``(B, H)``) and one actor call
+    for all of them (:meth:`usv_policy.actor.Actor.evaluate`): ``action`` ``(2,)`` or
+    ``(B, 2)`` (acceleration, turn rate), ``plan`` the predicted own turn commands (``None``
+    unless asked). A batch gives each row the bits it gets alone; the fleet host batches
+    its followers of one role with it.
+    """
     observation = mdp.follower_observation(
         np.asarray(own_state), np.asarray(followed_state), SIDE_OF_ROLE[role], distance,
         angle, limits.formation_speed, follower_layout, leader_plan=leader_plan,
         followed_own_plan=followed_own_plan)
-    accel, turn_rate = actor(observation)
-    if own_plan is not None:
-        own_plan.append(actor.plan(observation))
-    return float(accel), float(turn_rate)
+    return actor.evaluate(observation, plan=plan)
 
 
 class DdpgController:
