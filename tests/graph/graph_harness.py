@@ -22,11 +22,16 @@ def have_models():
                for role in ('leader', 'left', 'right') for ext in ('pt', 'json'))
 
 
+def formation_path(name):
+    """Return params/formations/<name>.yaml, or ``name`` itself if it is a YAML file's path."""
+    return Path(name) if str(name).endswith('.yaml') else FORMATIONS / f'{name}.yaml'
+
+
 def formation(name):
-    """Load params/formations/<name>.yaml with the core."""
+    """Load :func:`formation_path` ``(name)`` with the core."""
     from usv_formation.formation import load_formation
 
-    return load_formation(FORMATIONS / f'{name}.yaml')
+    return load_formation(formation_path(name))
 
 
 def ros_args(params):
@@ -51,7 +56,7 @@ class Graph:
         self.goal = goal
         self.controller = controller
         self.formation = formation(name)
-        path = f'params/formations/{name}.yaml'
+        self.path = path = str(formation_path(name))
         # With ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, Fast DDS pings only the ports of
         # participants 0..3 on 127.0.0.1: two later participants never discover each other.
         # Every policy node talks to the simulator and the manager, so they start first and
@@ -83,8 +88,8 @@ class Graph:
         """All vessels' policy nodes in one fleet process on ``executor``."""
         self.policies['fleet'] = self.processes.start(
             ['ros2', 'run', 'usv_policy', 'fleet']
-            + ros_args({'formation': f'params/formations/{self.name}.yaml',
-                        'executor': executor, **self.policy_params}))
+            + ros_args({'formation': self.path, 'executor': executor,
+                        **self.policy_params}))
         return self.policies['fleet']
 
     def alive(self):

@@ -1,7 +1,13 @@
-"""(a) case1 in lockstep, one process per vessel, equals the offline evaluator to 1e-6 m."""
+"""(a) case1 in lockstep, one process per vessel, equals the offline evaluator to 1e-6 m.
+
+So do case1 and a four-rank tree (DDPG, its followers' commands batched) on the fleet host.
+"""
+
+import importlib.util
 
 from graph_harness import evaluator_states
 from graph_harness import have_models
+from graph_harness import REPO_ROOT
 import numpy as np
 import pytest
 
@@ -64,6 +70,51 @@ def test_case1_with_the_fleet_host_equals_the_offline_evaluator(launch, watch):
     for topic in topics:
         assert readers(topic).count('fleet') == 1, (topic, readers(topic))
         assert not {'leader', 'follower'} & set(readers(topic)), (topic, readers(topic))
+
+
+def tree_formation(count, path):
+    """Write benchmarks/bench_graph.py's ``count``-vessel binary tree to ``path``."""
+    spec = importlib.util.spec_from_file_location(
+        'bench_graph', REPO_ROOT / 'benchmarks' / 'bench_graph.py')
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    return bench.tree_formation(count, path)
+
+
+@pytest.mark.skipif(not have_models(), reason='models/*.pt not trained yet')
+def test_a_ddpg_tree_on_the_fleet_host_batches_and_equals_the_offline_evaluator(
+        launch, watch, tmp_path):
+    """15 vessels in 4 ranks: the hosted followers of a step are answered in batches."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from usv_graph.topics import DIAGNOSTICS_TOPIC
+
+    steps = 25
+    graph = launch(tree_formation(15, tmp_path / 'tree15.yaml'), (250.0, 1000.0),
+                   controller='ddpg', sim_params={'max_steps': steps})
+    ids = graph.formation.ids
+    watcher = watch(ids)
+    hosts = []
+    watcher.node.create_subscription(
+        DiagnosticArray, DIAGNOSTICS_TOPIC,
+        lambda msg: hosts.extend({v.key: v.value for v in status.values}
+                                 for status in msg.status if status.name == 'fleet: host'),
+        10)
+    graph.start_fleet(executor='events')
+    watcher.spin_until(lambda: watcher.done, graph)
+    expected = evaluator_states(graph.formation, graph.goal, 'ddpg', max_steps=steps)
+    assert watcher.step == len(expected) - 1 == steps, (watcher.step, len(expected))
+    watcher.spin_until(lambda: all(steps in watcher.states[v] for v in ids), graph)
+    for column, vid in enumerate(ids):
+        np.testing.assert_allclose(watcher.trajectory(vid, steps)[:, :2],
+                                   expected[:, column, :2], rtol=0, atol=1e-6, err_msg=vid)
+    for counters in watcher.sim_status.vessels:
+        assert (counters.commands, counters.missing, counters.safe_fallback) == (steps, 0, 0)
+    # Every follower command went through the batcher (those of the last state, which ends
+    # the run, too), in fewer batches.
+    followers = steps * (len(ids) - 1)
+    watcher.spin_until(lambda: hosts and int(hosts[-1]['batched_commands']) >= followers,
+                       graph)
+    assert int(hosts[-1]['batches']) < int(hosts[-1]['batched_commands']), hosts[-1]
 
 
 def test_a_held_simulator_waits_at_step_0_until_sim_start(launch, watch, ros_harness):
