@@ -294,6 +294,9 @@ def main():
                         help='comma-separated formation files to run in lockstep as well')
     parser.add_argument('--controller', default='classical', choices=('classical', 'ddpg'),
                         help='controller of every policy node (ddpg: the actors in models/)')
+    parser.add_argument('--hosts', default='processes,fleet',
+                        help="comma-separated hosts of the lockstep runs: 'processes' (one "
+                        "per vessel) and/or 'fleet' (the fleet host)")
     parser.add_argument('--out', default=str(ROOT / 'output' / 'bench_graph.json'))
     args = parser.parse_args()
     lease_ros_domain('bench_graph')
@@ -312,7 +315,7 @@ def main():
         vessels = yaml.safe_load((ROOT / name).read_text())['vessels']
         runs.append((ROOT / name, [vessel['id'] for vessel in vessels]))
     for path, ids in runs:
-        for host in ('processes', 'fleet'):
+        for host in (h for h in args.hosts.split(',') if h):
             reference = reference_cpu_ms()
             ticks = cpu_ticks()
             status, rate, memory, cpu = run_graph(monitor, path, ids, host, 'lockstep',

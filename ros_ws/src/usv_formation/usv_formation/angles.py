@@ -8,6 +8,8 @@ def wrap_angle(angle):
 
     ``-pi`` maps to ``+pi`` so that every direction has exactly one representation.
     """
+    if isinstance(angle, float):  # np.float64 too: Python's % on floats is np.mod's, faster
+        return np.pi - (np.pi - float(angle)) % (2.0 * np.pi)
     wrapped = np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), 2.0 * np.pi)
     if np.ndim(wrapped) == 0:
         return float(wrapped)

@@ -18,7 +18,7 @@ RIGHT = -1.0
 
 def formation_distance(xn, yn, xm, ym):
     """Distance (m) between follower n at (xn, yn) and followed vessel m at (xm, ym)."""
-    return np.hypot(np.subtract(xn, xm), np.subtract(yn, ym))
+    return np.hypot(xn - xm, yn - ym)
 
 
 def formation_angle(xn, yn, xm, ym, heading_m, side):
@@ -26,8 +26,8 @@ def formation_angle(xn, yn, xm, ym, heading_m, side):
 
     ``side`` is :data:`LEFT` (+1, counter-clockwise) or :data:`RIGHT` (-1, clockwise).
     """
-    bearing = np.arctan2(np.subtract(yn, ym), np.subtract(xn, xm))
-    return wrap_angle(np.multiply(side, bearing - heading_m))
+    bearing = np.arctan2(yn - ym, xn - xm)
+    return wrap_angle(side * (bearing - heading_m))
 
 
 def slot_position(xm, ym, heading_m, side, distance, angle):

@@ -264,13 +264,13 @@ def follower_observation(state_n, state_m, side, distance_req, angle_req, format
             (cos_n * offset_x + sin_n * offset_y) / distance_req,
             (-sin_n * offset_x + cos_n * offset_y) / distance_req,
         ]
-    # Plans are blocks of entries: (first column, (..., n) array).
-    blocks = []
+    # In the layout's order: lists of columns and (..., n) blocks of plan entries.
+    pieces = [columns]
     if layout.plan_horizon:
-        blocks.append((len(columns), leader_plan))
-        columns += [None] * layout.plan_horizon
+        pieces.append(leader_plan)
     if layout.observes_slot:
-        columns += [np.asarray(distance_req, dtype=float), np.asarray(angle_req, dtype=float)]
+        pieces.append([np.asarray(distance_req, dtype=float),
+                       np.asarray(angle_req, dtype=float)])
     if layout.followed_plan_horizon:
         if followed_own_plan is None:
             raise ValueError(f'follower layout {layout.name!r} observes the plan of the '
@@ -280,18 +280,26 @@ def follower_observation(state_n, state_m, side, distance_req, angle_req, format
             raise ValueError(f'follower layout {layout.name!r} observes '
                              f'{layout.followed_plan_horizon} entries of the followed '
                              f"vessel's plan, got an array of shape {followed_own_plan.shape}")
-        blocks.append((len(columns), followed_own_plan))
-        columns += [None] * layout.followed_plan_horizon
-    # Written into one array, broadcast by the assignments: np.stack of 29 columns costs more
-    # than the whole observation of one vessel (a policy node's case).
-    shape = np.broadcast(*(column for column in columns if column is not None),
-                         *(block[..., 0] for _, block in blocks)).shape
+        pieces.append(followed_own_plan)
+    blocks = [piece for piece in pieces if not isinstance(piece, list)]
+    shape = np.broadcast(state_n[..., X], state_m[..., X], side, distance_req, angle_req,
+                         formation_speed, *(block[..., 0] for block in blocks)).shape
+    if not shape:
+        # One vessel (a policy node's case): np.stack of 29 columns would cost more than
+        # the rest of its observation.
+        return np.concatenate([np.array(piece) if isinstance(piece, list) else piece
+                               for piece in pieces])
+    # A batch: written piece by piece into one array, broadcast by the assignments.
     observation = np.empty(shape + (layout.size,))
-    for i, column in enumerate(columns):
-        if column is not None:
-            observation[..., i] = column
-    for first, block in blocks:
-        observation[..., first:first + block.shape[-1]] = block
+    first = 0
+    for piece in pieces:
+        if isinstance(piece, list):
+            for column in piece:
+                observation[..., first] = column
+                first += 1
+        else:
+            observation[..., first:first + piece.shape[-1]] = piece
+            first += piece.shape[-1]
     return observation
 
 

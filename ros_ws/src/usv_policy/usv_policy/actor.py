@@ -209,10 +209,13 @@ class InvariantStack:
         self.obs_scale = state['obs_scale'].detach()
         self.bound = torch.as_tensor(bound, dtype=torch.float32)
 
-    def __call__(self, obs):
-        """Raw observations ``(B, D)`` float32 -> outputs ``(B, out)`` float32."""
+    def __call__(self, obs, scaled=None):
+        """Raw observations ``(B, 1, D)`` float32 -> outputs ``(B, 1, out)`` float32.
+
+        ``scaled``: ``obs`` times this stack's ``obs_scale``, if the caller has it already.
+        """
         rows = obs.shape[0]
-        hidden = (obs * self.obs_scale).unsqueeze(1)
+        hidden = obs * self.obs_scale if scaled is None else scaled
         last = len(self.layers) - 1
         for i, (single_output, weight, bias) in enumerate(self.layers):
             if single_output:
@@ -225,7 +228,7 @@ class InvariantStack:
                 hidden = torch.baddbmm(bias, hidden, weight)
             if i < last:
                 hidden = torch.relu_(hidden)
-        return torch.tanh_(hidden.squeeze(1)).mul_(self.bound)
+        return torch.tanh_(hidden).mul_(self.bound)
 
 
 class Actor:
@@ -255,6 +258,10 @@ class Actor:
         # A PlanPredictor's bound is a plain attribute of the scripted module, not a tensor.
         self._predictor = (InvariantStack(predictor, module.predictor.bound)
                            if predictor else None)
+        # The predictor scales its input as the actor does (a copy of its scale): one
+        # product serves both.
+        self._shared_scale = (self._predictor is not None and torch.equal(
+            self._predictor.obs_scale, self._actor.obs_scale))
 
     def check_against_module(self, rows=8):
         """Raise :class:`ActorMetadataError` unless the stacks compute the file's ``forward``.
@@ -292,17 +299,18 @@ class Actor:
         if observation.shape[-1] != self.layout.size:
             raise ValueError(f'{self.path}: observation has {observation.shape[-1]} entries, '
                              f'layout {self.layout.name!r} has {self.layout.size}')
-        rows = torch.from_numpy(observation.reshape(-1, self.layout.size))
+        if plan and self._predictor is None:
+            raise ValueError(f'{self.path}: this model predicts no plan')
+        rows = torch.from_numpy(observation.reshape(-1, 1, self.layout.size))
+        scaled = rows * self._actor.obs_scale if action and plan and self._shared_scale else None
         shape = observation.shape[:-1]
         outputs = []
         for wanted, stack in ((action, self._actor), (plan, self._predictor)):
-            if not wanted:
+            if wanted:
+                out = stack(rows, scaled).numpy().astype(np.float64)
+                outputs.append(out.reshape(shape + out.shape[-1:]))
+            else:
                 outputs.append(None)
-                continue
-            if stack is None:
-                raise ValueError(f'{self.path}: this model predicts no plan')
-            out = stack(rows).numpy().astype(np.float64)
-            outputs.append(out.reshape(shape + out.shape[-1:]))
         return tuple(outputs)
 
 
