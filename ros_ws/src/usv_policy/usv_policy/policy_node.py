@@ -45,7 +45,7 @@ one held); otherwise, or when a state is not finite, the node sends the safe com
 rate 0, acceleration towards the formation speed, ``safe_fallback`` set) and logs once until
 the inputs recover.
 
-Role switches: the first assignment loads (once per process, warmed up) the actors of every
+Role switches: the first assignment loads (once per process) the actors of every
 role, so that a new role in a later assignment switches actor at once; a leader drops the
 followed subscriptions and sends the leader plan, a follower subscribes to its followed
 vessel. A leader assignment without a goal (NaN: the manager has none yet) keeps the last
@@ -107,8 +107,6 @@ _ACTORS = {}
 # 17 ms at 1 Hz) and a loaded host, on which the wait's timer has fired 20-45 ms late: at a
 # rate factor of 20 the wait is 12.5 ms of a 50 ms sample.
 WAIT_SHARE_OF_SAMPLE = 0.25
-# Calls after which TorchScript runs a module's optimised graph (_warm_up).
-_WARM_UP_CALLS = 3
 # Samples of the followed vessel kept ahead of the node's own: a node whose own states stopped
 # (its vessel lost or removed while the node runs on) would otherwise keep every later one.
 _KEPT_AHEAD = 100
@@ -170,15 +168,18 @@ class VesselController:
         return actor
 
     def actor(self, role):
-        """Return the actor of ``role``, loaded and warmed up once per process."""
+        """Return the actor of ``role``, loaded once per process.
+
+        Its stacks run plain torch calls, which need no warm-up: the loader's check against
+        the file's forward has made their first call (``actor.Actor.check_against_module``).
+        """
         from usv_policy.actor import load_actor
         from usv_policy.actor import model_role
 
         key = (self.models_dir, model_role(role), self.follower_layout)
         if key not in _ACTORS:
-            actor = load_actor(self.models_dir, key[1], self.follower_layout, self.limits)
-            _warm_up(actor)
-            _ACTORS[key] = actor
+            _ACTORS[key] = load_actor(self.models_dir, key[1], self.follower_layout,
+                                      self.limits)
         return _ACTORS[key]
 
     def command(self, role, own, followed=None, followed_previous=None, goal=None, slot=None,
@@ -242,20 +243,6 @@ class VesselController:
         limits = self.limits
         accel = (limits.formation_speed - own[2]) / limits.sample_time
         return float(np.clip(accel, -limits.follower_accel_max, limits.follower_accel_max)), 0.0
-
-
-def _warm_up(actor):
-    """Run ``actor`` (and its plan) a few times on zeros, before the first sample needs it.
-
-    TorchScript profiles a module's first call and optimises it at the second: 54 and 27 ms
-    for a follower, against 1-3 ms from the third on (measured on two busy cores). Taken at
-    the first samples of a run, they would miss a realtime sample at rate factors of 20.
-    """
-    observation = np.zeros(actor.layout.size)
-    for _ in range(_WARM_UP_CALLS):
-        actor(observation)
-        if actor.layout.followed_plan_horizon:
-            actor.plan(observation)
 
 
 def _side_check(value, _values=None):
