@@ -19,7 +19,10 @@ in their own subprocess (no ROS), one after the other, on the shipped models:
    ``follower_actions`` call per role on the stacked inputs (the batching fleet host).
 
 Times are thread CPU time (``time.thread_time``), the best of 5 repeats, so that other
-processes on a shared machine cost less than in wall time; the load average is recorded.
+processes on a shared machine cost less than in wall time; with ``--rounds N`` the checkouts
+are measured in turn N times and each figure is the best of its rounds, so that a change in
+the machine's load in the middle of the run weighs on both alike. The load average is
+recorded.
 """
 
 import argparse
@@ -128,6 +131,8 @@ def run_checkout(checkout):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--baseline', help='another checkout to measure in the same run')
+    parser.add_argument('--rounds', type=int, default=3,
+                        help='measure the checkouts in turn this many times; keep the best')
     parser.add_argument('--measure', help=argparse.SUPPRESS)
     parser.add_argument('--out', default=str(ROOT / 'output' / 'inference_cost.json'))
     args = parser.parse_args()
@@ -135,9 +140,19 @@ def main():
         print(json.dumps(measure(args.measure)))
         return 0
     result = {'machine': {'cpus': os.cpu_count(), 'load_average_start': os.getloadavg()}}
+    checkouts = {'current': ROOT}
     if args.baseline:
-        result['baseline'] = run_checkout(args.baseline)
-    result['current'] = run_checkout(ROOT)
+        checkouts = {'baseline': Path(args.baseline), **checkouts}
+    for _ in range(args.rounds):
+        for name, checkout in checkouts.items():
+            found = run_checkout(checkout)
+            if name in result:
+                for table in ('per_vessel_us', 'fleet_step_ms'):
+                    result[name][table] = {key: min(value, found[table][key])
+                                           for key, value in result[name][table].items()}
+            else:
+                result[name] = found
+    result['machine']['rounds'] = args.rounds
     result['machine']['load_average_end'] = os.getloadavg()
     if args.baseline:
         old, new = result['baseline'], result['current']
