@@ -365,7 +365,8 @@ def main():
     parser.add_argument('--controller', default='classical', choices=('classical', 'ddpg'),
                         help='controller of every policy node (ddpg: the actors in models/)')
     parser.add_argument('--hosts', default='processes,fleet',
-                        help='lockstep hosts to run: processes (one per vessel), fleet')
+                        help="comma-separated hosts of the lockstep runs: 'processes' (one "
+                        "per vessel) and/or 'fleet' (the fleet host)")
     parser.add_argument('--sim-param', action='append', default=[], metavar='NAME:=VALUE',
                         help='an extra simulator parameter of every run (repeatable)')
     parser.add_argument('--check-trajectory', action='store_true',

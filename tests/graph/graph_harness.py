@@ -18,11 +18,16 @@ def have_models():
                for role in ('leader', 'left', 'right') for ext in ('pt', 'json'))
 
 
+def formation_path(name):
+    """Return params/formations/<name>.yaml, or ``name`` itself if it is a YAML file's path."""
+    return Path(name) if str(name).endswith('.yaml') else FORMATIONS / f'{name}.yaml'
+
+
 def formation(name):
-    """Load params/formations/<name>.yaml with the core."""
+    """Load :func:`formation_path` ``(name)`` with the core."""
     from usv_formation.formation import load_formation
 
-    return load_formation(FORMATIONS / f'{name}.yaml')
+    return load_formation(formation_path(name))
 
 
 def ros_args(params):
@@ -43,15 +48,12 @@ class Graph:
     def __init__(self, processes, name, goal, controller='classical', mode='lockstep',
                  sim_params=None, manager_params=None, policy_params=None):
         """``name``: of a file of params/formations, or the path of another formation file."""
-        from usv_formation.formation import load_formation
-
         self.processes = processes
         self.name = name
         self.goal = goal
         self.controller = controller
-        path = str(name) if str(name).endswith('.yaml') else f'params/formations/{name}.yaml'
-        self.path = path
-        self.formation = load_formation(path if path.startswith('/') else REPO_ROOT / path)
+        self.formation = formation(name)
+        self.path = path = str(formation_path(name))
         # The simulator's lockstep_timeout stays at its default (30 s): the tests count missed
         # commands, so a miss must mean a vessel whose node is gone, not a shared host's
         # hiccup. The simulator and the manager start first, as the mission runner starts them.

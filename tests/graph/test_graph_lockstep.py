@@ -1,4 +1,8 @@
-"""(a) case1 in lockstep, one process per vessel, equals the offline evaluator to 1e-6 m."""
+"""(a) case1 in lockstep, one process per vessel, equals the offline evaluator to 1e-6 m.
+
+So do a 12-rank chain (DDPG, its followers' commands batched) on the fleet host and case1
+split over two fleet hosts.
+"""
 
 import math
 
@@ -44,6 +48,9 @@ def test_case1_lockstep_equals_the_offline_evaluator(launch, watch, controller):
 @pytest.mark.skipif(not have_models(), reason='models/*.pt not trained yet')
 def test_a_chain_deeper_than_the_plan_relay_with_the_fleet_host_equals_the_evaluator(
         launch, watch, tmp_path):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from usv_graph.topics import DIAGNOSTICS_TOPIC
+
     # 12 ranks, deeper than the PLAN_RELAY ranks a leader plans for until it knows its
     # formation: the leader reads the depth from the roster, so every rank gets whole plan
     # windows, as in the evaluator.
@@ -60,6 +67,12 @@ def test_a_chain_deeper_than_the_plan_relay_with_the_fleet_host_equals_the_evalu
     watcher = watch(ids)
     for vid in ids:
         watcher.watch_commands(vid)
+    hosts = []
+    watcher.node.create_subscription(
+        DiagnosticArray, DIAGNOSTICS_TOPIC,
+        lambda msg: hosts.extend({v.key: v.value for v in status.values}
+                                 for status in msg.status if status.name == 'fleet: host'),
+        10)
     # The other tests run every node on the default EventsExecutor; this one covers the other.
     graph.start_fleet(executor='single')
     watcher.spin_until(lambda: watcher.done, graph)
@@ -72,6 +85,12 @@ def test_a_chain_deeper_than_the_plan_relay_with_the_fleet_host_equals_the_evalu
         np.testing.assert_allclose(watcher.trajectory(vid, steps)[:, :2],
                                    expected[:, column, :2], rtol=0, atol=1e-6, err_msg=vid)
     assert [c.safe_fallback for c in watcher.sim_status.vessels] == [0] * len(ids)
+    # Every follower command went through the batcher (those of the last state, which ends
+    # the run, too), in fewer batches: the followers of a step are answered together.
+    followers = steps * (len(ids) - 1)
+    watcher.spin_until(lambda: hosts and int(hosts[-1]['batched_commands']) >= followers,
+                       graph)
+    assert int(hosts[-1]['batches']) < int(hosts[-1]['batched_commands']), hosts[-1]
     # Each command of step k carries the leader's plan from step k on, one entry shorter per
     # rank it travelled (rank r, chain index r).
     for rank, vid in enumerate(ids):

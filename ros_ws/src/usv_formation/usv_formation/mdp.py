@@ -21,6 +21,7 @@ whose layout does not match the observation it would be fed.
 """
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -52,22 +53,22 @@ class ObservationLayout:
     version: int
     fields: tuple
 
-    @property
+    @cached_property
     def size(self):
         """Number of entries."""
         return len(self.fields)
 
-    @property
+    @cached_property
     def plan_horizon(self):
         """How many of the leader's coming turn commands enter the observation (0: none)."""
         return sum(name.startswith('leader_plan_') for name in self.fields)
 
-    @property
+    @cached_property
     def followed_plan_horizon(self):
         """How many of the followed vessel's coming turn commands are observed (0: none)."""
         return sum(name.startswith('followed_plan_') for name in self.fields)
 
-    @property
+    @cached_property
     def observes_slot(self):
         """Whether the follower's required distance and formation angle are observed."""
         return 'required_distance_m' in self.fields
@@ -265,10 +266,13 @@ def follower_observation(state_n, state_m, side, distance_req, angle_req, format
             (cos_n * offset_x + sin_n * offset_y) / distance_req,
             (-sin_n * offset_x + cos_n * offset_y) / distance_req,
         ]
+    # In the layout's order: lists of columns and (..., n) blocks of plan entries.
+    pieces = [columns]
     if layout.plan_horizon:
-        columns += list(np.moveaxis(leader_plan, -1, 0))
+        pieces.append(leader_plan)
     if layout.observes_slot:
-        columns += [np.asarray(distance_req, dtype=float), np.asarray(angle_req, dtype=float)]
+        pieces.append([np.asarray(distance_req, dtype=float),
+                       np.asarray(angle_req, dtype=float)])
     if layout.followed_plan_horizon:
         if followed_own_plan is None:
             raise ValueError(f'follower layout {layout.name!r} observes the plan of the '
@@ -278,14 +282,27 @@ def follower_observation(state_n, state_m, side, distance_req, angle_req, format
             raise ValueError(f'follower layout {layout.name!r} observes '
                              f'{layout.followed_plan_horizon} entries of the followed '
                              f"vessel's plan, got an array of shape {followed_own_plan.shape}")
-        columns += list(np.moveaxis(followed_own_plan, -1, 0))
-    shapes = {np.shape(column) for column in columns}
-    if len(shapes) > 1:
-        # Broadcasting costs more than the whole observation of one vessel (a policy node's
-        # case), so only mixed shapes pay for it.
-        shape = np.broadcast_shapes(*shapes)
-        columns = [np.broadcast_to(column, shape) for column in columns]
-    return np.stack(columns, axis=-1)
+        pieces.append(followed_own_plan)
+    blocks = [piece for piece in pieces if not isinstance(piece, list)]
+    shape = np.broadcast(state_n[..., X], state_m[..., X], side, distance_req, angle_req,
+                         formation_speed, *(block[..., 0] for block in blocks)).shape
+    if not shape:
+        # One vessel (a policy node's case): np.stack of 29 columns would cost more than
+        # the rest of its observation.
+        return np.concatenate([np.array(piece) if isinstance(piece, list) else piece
+                               for piece in pieces])
+    # A batch: written piece by piece into one array, broadcast by the assignments.
+    observation = np.empty(shape + (layout.size,))
+    first = 0
+    for piece in pieces:
+        if isinstance(piece, list):
+            for column in piece:
+                observation[..., first] = column
+                first += 1
+        else:
+            observation[..., first:first + piece.shape[-1]] = piece
+            first += piece.shape[-1]
+    return observation
 
 
 def leader_plan(turn_rate_of, leader_state, limits, horizon=PLAN_HORIZON):

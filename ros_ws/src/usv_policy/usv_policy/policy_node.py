@@ -47,7 +47,7 @@ one held); otherwise, or when a state is not finite, the node sends the safe com
 rate 0, acceleration towards the formation speed, ``safe_fallback`` set) and logs once until
 the inputs recover.
 
-Role switches: the first assignment loads (once per process, warmed up) the actors of every
+Role switches: the first assignment loads (once per process) the actors of every
 role, so that a new role in a later assignment switches actor at once; a leader drops the
 followed subscriptions and sends the leader plan, a follower subscribes to its followed
 vessel. A leader assignment without a goal (NaN: the manager has none yet) keeps the last
@@ -56,6 +56,7 @@ with another state (not a republish), means a restarted simulator; the node forg
 run's samples and answers the new run from there.
 """
 
+from collections import namedtuple
 import math
 import time
 
@@ -109,11 +110,14 @@ _ACTORS = {}
 # 17 ms at 1 Hz) and a loaded host, on which the wait's timer has fired 20-45 ms late: at a
 # rate factor of 20 the wait is 12.5 ms of a 50 ms sample.
 WAIT_SHARE_OF_SAMPLE = 0.25
-# Calls after which TorchScript runs a module's optimised graph (_warm_up).
-_WARM_UP_CALLS = 3
 # Samples of the followed vessel kept ahead of the node's own: a node whose own states stopped
 # (its vessel lost or removed while the node runs on) would otherwise keep every later one.
 _KEPT_AHEAD = 100
+
+# What a DDPG follower's command of ``step`` is computed from (VesselController.command's
+# inputs), and ``received``: the leader plan it forwards.
+FollowerInputs = namedtuple('FollowerInputs', 'step stamp role own followed slot leader_plan '
+                            'followed_own_plan received')
 
 
 class VesselController:
@@ -167,15 +171,18 @@ class VesselController:
         return actor
 
     def actor(self, role):
-        """Return the actor of ``role``, loaded and warmed up once per process."""
+        """Return the actor of ``role``, loaded once per process.
+
+        Its stacks run plain torch calls, which need no warm-up: the loader's check against
+        the file's forward has made their first call (``actor.Actor.check_against_module``).
+        """
         from usv_policy.actor import load_actor
         from usv_policy.actor import model_role
 
         key = (self.models_dir, model_role(role), self.follower_layout)
         if key not in _ACTORS:
-            actor = load_actor(self.models_dir, key[1], self.follower_layout, self.limits)
-            _warm_up(actor)
-            _ACTORS[key] = actor
+            _ACTORS[key] = load_actor(self.models_dir, key[1], self.follower_layout,
+                                      self.limits)
         return _ACTORS[key]
 
     def command(self, role, own, followed=None, followed_previous=None, goal=None, slot=None,
@@ -196,6 +203,25 @@ class VesselController:
             own, followed, followed_previous, SIDE_OF_ROLE[role], slot[0], slot[1],
             self.limits)
         return float(accel), float(turn_rate)
+
+    def follower_commands(self, role, inputs):
+        """``[(accel, turn_rate, own_plan)]``: DDPG followers of ``role``, one actor call.
+
+        ``inputs``: :data:`FollowerInputs` of followers of ``role``; each answer is bit for
+        bit :meth:`command`'s for the same inputs (``own_plan`` as there: ``[prediction]``
+        for layouts that send one, else ``None``).
+        """
+        from usv_policy.rollout import follower_actions
+
+        plan = bool(self.followed_plan_horizon)
+        actions, plans = follower_actions(
+            self.actor(role), role, np.array([i.own for i in inputs]),
+            np.array([i.followed for i in inputs]), np.array([i.slot[0] for i in inputs]),
+            np.array([i.slot[1] for i in inputs]), self.limits, self.follower_layout,
+            np.array([i.leader_plan for i in inputs]) if self.plan_horizon else None,
+            np.array([i.followed_own_plan for i in inputs]) if plan else None, plan)
+        return [(float(action[0]), float(action[1]), [plans[row]] if plan else None)
+                for row, action in enumerate(actions)]
 
     def leader_plan(self, own, goal, length=None):
         """Return the leader's turn commands from this sample on (``mdp.LeaderPlanner``).
@@ -223,20 +249,6 @@ class VesselController:
         return float(np.clip(accel, -limits.follower_accel_max, limits.follower_accel_max)), 0.0
 
 
-def _warm_up(actor):
-    """Run ``actor`` (and its plan) a few times on zeros, before the first sample needs it.
-
-    TorchScript profiles a module's first call and optimises it at the second: 54 and 27 ms
-    for a follower, against 1-3 ms from the third on (measured on two busy cores). Taken at
-    the first samples of a run, they would miss a realtime sample at rate factors of 20.
-    """
-    observation = np.zeros(actor.layout.size)
-    for _ in range(_WARM_UP_CALLS):
-        actor(observation)
-        if actor.layout.followed_plan_horizon:
-            actor.plan(observation)
-
-
 def _side_check(value, _values=None):
     return None if value in _SIDES else f'must be one of {sorted(_SIDES)}'
 
@@ -246,12 +258,17 @@ class PolicyNode(Node):
 
     join_as_leader = False
 
-    def __init__(self, node_name, shared_subscriptions=None, **kwargs):
+    def __init__(self, node_name, shared_subscriptions=None, batcher=None, **kwargs):
         kwargs.setdefault('parameter_overrides', []).append(
             Parameter('use_sim_time', value=True))
         super().__init__(node_name, **kwargs)
         # A fleet host passes the readers it shares among its nodes.
         self._shared = shared_subscriptions or SharedSubscriptions(self)
+        # A fleet host's batcher answers its followers' ready steps with one actor call per
+        # role (usv_policy.fleet_node.FollowerBatcher); alone, the node answers at once.
+        self._batcher = batcher
+        # The step handed to the batcher and not answered yet.
+        self.pending = None
         params = ValidatedParameters(self, self._on_parameters_changed)
         declare = params.declare
         declare('vessel_id', '', 'Vessel id (e.g. usv1); empty: the last part of the node '
@@ -459,6 +476,7 @@ class PolicyNode(Node):
 
     # --- assignment ---------------------------------------------------------------------------
     def _on_assignment(self, msg):
+        self._settle()
         if msg.id != self.vessel_id or msg == self.assignment:
             return
         error = assignment_error(msg)
@@ -531,6 +549,7 @@ class PolicyNode(Node):
 
     # --- samples -> commands ------------------------------------------------------------------
     def _on_own_state(self, msg):
+        self._settle()
         if msg.id != self.vessel_id:
             return
         state = state_array(msg)
@@ -563,6 +582,7 @@ class PolicyNode(Node):
             _forget_after(store, step)
 
     def _on_followed_state(self, msg):
+        self._settle()
         if msg.id != self.follow_id:
             return
         _forget_after(self.followed, msg.step)
@@ -572,6 +592,7 @@ class PolicyNode(Node):
             self._answer(msg.step)
 
     def _on_followed_command(self, msg):
+        self._settle()
         if msg.id != self.follow_id:
             return
         _forget_after(self.plans, msg.step)
@@ -641,6 +662,7 @@ class PolicyNode(Node):
         return window, None
 
     def _on_pair_timeout(self):
+        self._settle()
         if self._awaiting_first_followed_state():
             return  # the timer fires again after pair_timeout
         self._pair_timer.cancel()
@@ -656,6 +678,15 @@ class PolicyNode(Node):
         if self._first_wait_started is None:
             self._first_wait_started = now
         return now - self._first_wait_started < self.params.values['first_state_timeout']
+
+    def _settle(self):
+        """Answer a step the batcher holds before anything else of this node happens.
+
+        Each answer then comes from the node's data as they were when it was ready, and
+        every later event sees it sent, as without a batcher.
+        """
+        if self.pending is not None:
+            self._batcher.flush()
 
     def _answer(self, step, timed_out=False):
         assignment = self.assignment
@@ -703,6 +734,12 @@ class PolicyNode(Node):
             if reason is None and self.controller.followed_plan_horizon:
                 ahead, reason = self._followed_own_plan(step, timed_out, plan)
                 own_plan = []
+        if reason is None and role != LEADER and self._batcher is not None:
+            self.pending = step
+            self._batcher.submit(self, FollowerInputs(step, stamp, role, own, followed, slot,
+                                                      plan, ahead, received))
+            return
+        accel = turn_rate = None
         if reason is None:
             try:
                 accel, turn_rate = self.controller.command(role, own, followed, previous, goal,
@@ -712,6 +749,15 @@ class PolicyNode(Node):
                         own, goal, mdp.plan_length(self.formation_depth)))
             except (ValueError, RuntimeError) as error:
                 reason = f'controller failed: {error}'
+        self.finish(step, stamp, role, own, accel, turn_rate, received, own_plan, reason)
+
+    def finish(self, step, stamp, role, own, accel, turn_rate, received, own_plan, reason):
+        """Check the controller's answer of ``step`` and send it, or the safe command.
+
+        ``reason``: why there is no answer (``None``: ``accel``, ``turn_rate`` and, for
+        layouts that send one, ``own_plan`` ``[prediction]`` are the controller's).
+        """
+        self.pending = None
         if reason is None and not (math.isfinite(accel) and math.isfinite(turn_rate)):
             reason = 'controller gave a non-finite action'
         if reason is None and own_plan and not np.isfinite(own_plan[0]).all():
