@@ -37,6 +37,7 @@ import time
 
 from rcl_interfaces.msg import ParameterType
 import rclpy
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy
@@ -186,8 +187,12 @@ class RecorderNode(Node):
         self.writer.add_topic(topic, msgtype, msgdef, rihs01,
                               [qos_from_rclpy(p) for p in profiles])
         qos = subscription_qos(profiles, self.depth)
+        # No QoS event handlers (rclpy's defaults log incompatible QoS and types): the
+        # executor adds every handler to its wait set again for each message it waits for,
+        # two per subscription, at 100 vessels some 400 of them.
         self.subscriptions_by_topic[topic] = self.create_subscription(
-            msg_class, topic, self._callback(topic), qos, raw=True)
+            msg_class, topic, self._callback(topic), qos, raw=True,
+            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
         self.get_logger().info(
             f'subscribed to {topic} [{msgtype}] ({qos.reliability.name.lower()}, '
             f'{qos.durability.name.lower()})')
