@@ -59,9 +59,9 @@ def start_mission(processes, tmp_path, ros_domain, *extra):
 
 @pytest.mark.ros
 def test_mission_runs_records_and_analyses(processes, tmp_path, ros_domain):
-    # The run must miss no command; 5 s, so that a miss means a node that did not answer,
-    # not a shared host's hiccup past the simulator's default 1 s (docs/node_graph.md).
-    runner = start_mission(processes, tmp_path, ros_domain, '--lockstep-timeout', '5')
+    # The run must miss no command: the simulator waits for a live node's command up to the
+    # default lockstep timeout (30 s), so a miss means a node that did not answer.
+    runner = start_mission(processes, tmp_path, ros_domain)
     assert runner.wait(timeout=170) == 0, runner.describe()
     out = tmp_path / 'run'
     assert 'run ended at step' in runner.stdout
