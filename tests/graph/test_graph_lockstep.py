@@ -6,6 +6,7 @@ split over two fleet hosts.
 
 import math
 
+from graph_harness import call
 from graph_harness import evaluator_states
 from graph_harness import have_models
 import numpy as np
@@ -47,8 +48,9 @@ def test_case1_lockstep_equals_the_offline_evaluator(launch, watch, controller):
 
 @pytest.mark.skipif(not have_models(), reason='models/*.pt not trained yet')
 def test_a_chain_deeper_than_the_plan_relay_with_the_fleet_host_equals_the_evaluator(
-        launch, watch, tmp_path):
+        launch, watch, ros_harness, tmp_path):
     from diagnostic_msgs.msg import DiagnosticArray
+    from std_srvs.srv import Trigger
     from usv_graph.topics import DIAGNOSTICS_TOPIC
 
     # 12 ranks, deeper than the PLAN_RELAY ranks a leader plans for until it knows its
@@ -62,7 +64,8 @@ def test_a_chain_deeper_than_the_plan_relay_with_the_fleet_host_equals_the_evalu
     # 13 nodes in one process on a loaded host: a node that gave up waiting would fly a
     # stale plan of the vessel ahead, so it waits as long as the simulator waits for a live
     # vessel's command (lockstep_timeout, 30 s).
-    graph = launch(str(path), GOAL, controller='ddpg', policy_params={'pair_timeout': 30.0})
+    graph = launch(str(path), GOAL, controller='ddpg', sim_params={'hold': True},
+                   policy_params={'pair_timeout': 30.0})
     ids = graph.formation.ids
     watcher = watch(ids)
     for vid in ids:
@@ -75,6 +78,11 @@ def test_a_chain_deeper_than_the_plan_relay_with_the_fleet_host_equals_the_evalu
         10)
     # The other tests run every node on the default EventsExecutor; this one covers the other.
     graph.start_fleet(executor='single')
+    # Held at step 0 until this node has every vessel's command: the run takes well under a
+    # second, and a command reader that matched its writer after that would miss the rest.
+    watcher.spin_until(lambda: all(0 in watcher.commands[v] for v in ids), graph)
+    response = call(ros_harness, watcher.node, Trigger, '/sim/start', Trigger.Request())
+    assert response.success, response.message
     watcher.spin_until(lambda: watcher.done, graph)
     expected = evaluator_states(graph.formation, GOAL, 'ddpg')
     steps = watcher.step
