@@ -43,6 +43,7 @@ from bench_graph import lease_ros_domain  # noqa: E402
 from bench_graph import reference_cpu_ms  # noqa: E402
 from bench_graph import Run  # noqa: E402
 from bench_graph import tree_formation  # noqa: E402
+from bench_graph import write_result  # noqa: E402
 
 FIRST_STEP = 20
 _SIMULATOR = 'from usv_sim.simulator import main\nmain()\n'
@@ -246,10 +247,7 @@ def main():
             print(json.dumps(entry), flush=True)
     finally:
         rclpy.shutdown()
-    result['machine']['load_average_end'] = os.getloadavg()
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=2) + '\n')
-    print(f'wrote {args.out}')
+    write_result(result, args.out)
     return 0
 
 
